@@ -1,0 +1,5 @@
+# TorchRL CSVLogger under <run>/metrics/. Schema: tactrl.config.LoggerConfig.
+defaults:
+  - logger_schema
+  - _self_
+kind: csv
