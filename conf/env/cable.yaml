@@ -5,7 +5,7 @@ defaults:
 
 world:
   cable_stiffness_n_per_m: 40.0     # calibrated tendon: tension = k (L - L0), slack for L <= L0 (assets/cable/README.md)
-  cable_rest_length_m: 0.56         # L0 of the tether->rod->rig path
+  cable_rest_length_m: 0.55         # L0 of the tether->rod->rig path
   control_hz: 5.0                   # §3.4.2: actions and touch at 5 Hz
   episode_steps: 450                # §3.4.2: 90 s rollouts
   max_speed_m_per_s: 0.05

@@ -13,7 +13,7 @@ from omegaconf import DictConfig
 from torchrl.envs import EnvBase, ParallelEnv, SerialEnv
 
 from ..runs import RunDir
-from ._buffers import sequence_buffer
+from ._buffers import save_buffer, sequence_buffer
 from ._collect import collect_episodes
 
 log = logging.getLogger(__name__)
@@ -49,6 +49,7 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         stats = collect_episodes(make_env, policy, episodes=int(c.rollouts), episode_steps=episode_steps,
                                  step_s=step_s, buffer=buffer, logger=logger, hooks=hooks,
                                  progress=bool(c.progress), seed=int(cfg.seed))
+    save_buffer(buffer, run.root / "buffer")
     data = buffer[:]
     summary: dict[str, Any] = {
         "pairs": stats.pairs,

@@ -38,7 +38,7 @@ class CableWorldParams:
 
     model_path: str = ""  # MJCF scene; empty: the packaged tactrl/assets/cable/scene.xml
     cable_stiffness_n_per_m: float = 40.0
-    cable_rest_length_m: float = 0.56  # L0: slack for tendon length L <= L0
+    cable_rest_length_m: float = 0.55  # L0: slack for tendon length L <= L0
     cable_damping_ns_per_m: float = 0.5
     rig_mass_kg: float = 0.05
     timestep_s: float = 0.002
@@ -266,6 +266,23 @@ class CableEnv(EnvBase):
     def _relax_indentation(self, seconds: float) -> None:
         z_eq = self.gel_params.indentation_mm
         self._indentation = z_eq + (self._indentation - z_eq) * math.exp(-seconds / self.gel_params.normal_time_constant_s)
+
+    def place_grasp(self, d_m: float, alpha_rad: float, seconds: float = 2.0) -> None:
+        """Reposition the grasp point to ``(d, alpha)`` along a polar path, then hold until ``seconds`` pass.
+
+        Kinematic repositioning outside the control loop, for calibration and tests; it ignores the
+        workspace (so slack poses can be reached) and is not a control command.
+        """
+        w = self.world
+        target = PolarWorkspace.to_xy(float(d_m), float(alpha_rad))
+        n = max(int(round(0.5 * seconds * w.control_hz * w.interp_chunks)), 1)
+        self._advance(self.workspace.path(self._grasp, target, n), seconds / 2)
+        self._advance(None, seconds / 2)
+        self._grasp = target
+
+    def gel_force_n(self) -> np.ndarray:
+        """Tangential force the gel exerts on the rig ``[2]`` (N): ``-k_gel * elastic deflection``."""
+        return -self.gel_params.shear_stiffness_n_per_m * self._gel_state().shear_mm * 1e-3
 
     def cable_state(self) -> tuple[float, float, float]:
         """Ground truth ``(d [m], alpha [rad], tension [N])`` from the rig's cable attachment."""

@@ -44,7 +44,7 @@
 
   <tendon>
     <!-- One-sided elastic cable: tension = k*(L - L0) for L > L0, slack below (springlength "0 L0"). -->
-    <spatial name="cable" stiffness="40" springlength="0 0.56" damping="0.5" width="0.0025" rgba=".1 .1 .1 1">
+    <spatial name="cable" stiffness="40" springlength="0 0.55" damping="0.5" width="0.0025" rgba=".1 .1 .1 1">
       <site site="tether"/>
       <geom geom="rod" sidesite="rod_side"/>
       <site site="rig_cable"/>

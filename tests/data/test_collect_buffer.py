@@ -1,0 +1,32 @@
+"""Collector -> memmap buffer -> SliceSampler sequences."""
+
+import torch
+
+from tactrl.data import TRAJ_KEY, collect_episodes, sequence_buffer
+from tactrl.envs import CableEnv, CableWorldParams
+from tactrl.policies import RandomSectorPolicy
+
+
+def test_collector_fills_buffer_with_whole_episodes_and_slices_stay_in_one(tmp_path):
+    steps, episodes, slice_len = 60, 3, 20
+    buf = sequence_buffer(tmp_path / "buffer", capacity=steps * episodes, slice_len=slice_len, batch_size=4 * slice_len)
+    rows = []
+    stats = collect_episodes(lambda: CableEnv(world=CableWorldParams(episode_steps=steps)), RandomSectorPolicy(seed=0),
+                             episodes=episodes, episode_steps=steps, step_s=0.2, buffer=buf, progress=False, seed=0,
+                             hooks=[lambda b: rows.append(b.shape)])
+    assert stats.pairs == steps * episodes and stats.episodes == episodes
+    assert rows == [torch.Size([1, steps])] * episodes
+    assert len(buf) == steps * episodes
+    assert (tmp_path / "buffer" / "storage" / "observation.memmap").exists()
+    data = buf[:]
+    ids = data[TRAJ_KEY]
+    assert torch.unique(ids).numel() == episodes
+    # each episode starts at t = 0.2 s (first step after reset) and runs contiguously
+    times = data["next", "time", "sim"].reshape(episodes, steps)
+    torch.testing.assert_close(times[:, 0], torch.full((episodes,), 0.2, dtype=torch.float64))
+    torch.testing.assert_close(times.diff(dim=1), torch.full((episodes, steps - 1), 0.2, dtype=torch.float64))
+    for _ in range(5):
+        seq = buf.sample().reshape(-1, slice_len)
+        assert torch.all(seq[TRAJ_KEY] == seq[TRAJ_KEY][:, :1])  # never crosses an episode boundary
+        dt = seq["next", "time", "sim"].squeeze(-1).diff(dim=1)
+        torch.testing.assert_close(dt, torch.full_like(dt, 0.2))  # consecutive steps

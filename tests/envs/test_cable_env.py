@@ -1,0 +1,236 @@
+"""CableEnv: calibrated tension, touch carries the state, workspace safety, seeding, specs, bad input."""
+
+from __future__ import annotations
+
+import logging
+import math
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+from torchrl.envs import SerialEnv
+from torchrl.envs.utils import check_env_specs
+
+from tactrl.envs import CableEnv, CableWorldParams
+from tactrl.policies import RandomSectorPolicy
+
+
+def short_env(steps: int = 60, seed: int = 0, **world) -> CableEnv:
+    return CableEnv(world=CableWorldParams(episode_steps=steps, **world), seed=seed)
+
+
+def analytic_cable_length(env: CableEnv) -> float:
+    """Tether -> tangent -> arc over the rod -> tangent -> rig site, from the model's geometry."""
+    m, d = env.mj_model, env.mj_data
+    r = float(m.geom("rod").size[0])
+    tether = d.site("tether").xpos[:2]
+    rig = d.site("rig_cable").xpos[:2]
+    rho_t, th_t = np.hypot(*tether), math.atan2(tether[1], tether[0])
+    rho_g, th_g = np.hypot(*rig), math.atan2(rig[1], rig[0])
+    beta_t, beta_g = math.acos(r / rho_t), math.acos(r / rho_g)
+    # the cable rises on the rod's left (tangent at th_t - beta_t) and leaves from its top (th_g + beta_g)
+    wrap = (th_t - beta_t - (th_g + beta_g)) % (2 * math.pi)
+    return math.sqrt(rho_t**2 - r**2) + math.sqrt(rho_g**2 - r**2) + r * wrap
+
+
+def test_specs_check():
+    check_env_specs(short_env(20))
+
+
+def test_tension_equals_k_stretch_over_sweep():
+    env = short_env()
+    env.reset()
+    k, l0 = env.world.cable_stiffness_n_per_m, env.world.cable_rest_length_m
+    taut = 0
+    for d in (0.14, 0.17, 0.20, 0.24, 0.28, 0.32):
+        for alpha in np.radians([-60, -30, 0, 30, 60]):
+            env.place_grasp(d, alpha, seconds=3.0)
+            length = analytic_cable_length(env)
+            # the wrap geometry is MuJoCo's too, to numerical precision
+            assert length == pytest.approx(env.mj_data.ten_length[0], abs=1e-6)
+            expected = k * max(length - l0, 0.0)
+            carried = float(np.linalg.norm(env.gel_force_n()))  # what the gel holds at rest
+            reported = env.cable_state()[2]
+            if expected == 0.0:
+                assert carried < 1e-6 and reported == 0.0
+            else:
+                taut += 1
+                assert carried == pytest.approx(expected, rel=0.05)
+                assert reported == pytest.approx(expected, rel=0.05)
+    assert taut >= 15  # the sweep covers both regimes
+
+
+def test_tension_direction_follows_alpha():
+    env = short_env()
+    env.reset()
+    for alpha_deg in (-55, -20, 0, 25, 55):
+        env.place_grasp(0.27, math.radians(alpha_deg), seconds=3.0)
+        fx, fy = env.gel_force_n()
+        # the gel pulls the rig away from the anchor, i.e. along +alpha; the cable pulls towards it
+        assert math.degrees(math.atan2(fy, fx)) == pytest.approx(alpha_deg, abs=2.0)
+        td = env._observation(np.zeros(2), *(np.zeros(1, bool),) * 4)
+        centre = np.linalg.norm(env.sensor.markers_mm, axis=-1) < 2.0
+        ux, uy = td["tactile", "markers"].numpy()[centre].mean(axis=0)
+        # markers at the patch move with the rig: towards the anchor, alpha + 180 deg
+        diff = (math.degrees(math.atan2(uy, ux)) - (alpha_deg + 180) + 180) % 360 - 180
+        assert abs(diff) < 5.0
+
+
+def _rollouts(seed: int, n: int, steps: int) -> TensorDict:
+    env = short_env(steps, seed=seed)
+    policy = RandomSectorPolicy(seed=seed)
+    return torch.stack([env.rollout(steps, policy, break_when_any_done=False) for _ in range(n)])
+
+
+def _knn_r2(x_tr, y_tr, x_te, y_te, k=5):
+    dist = torch.cdist(x_te, x_tr)
+    idx = dist.topk(k, largest=False).indices
+    pred = y_tr[idx].mean(dim=1)
+    return 1 - ((pred - y_te) ** 2).sum(0) / ((y_te - y_te.mean(0)) ** 2).sum(0)
+
+
+def test_touch_carries_the_state():
+    """k-NN on the 260-D field predicts d, alpha and tension on held-out rollouts with R^2 >= 0.9."""
+    train = _rollouts(seed=10, n=8, steps=150).reshape(-1)
+    test = _rollouts(seed=99, n=2, steps=150).reshape(-1)
+
+    def xy(td):
+        s = td["next", "state"]
+        y = torch.cat([s["cable_length"], s["cable_angle"], s["cable_tension"]], dim=-1)
+        return td["next", "observation"], y
+
+    r2 = _knn_r2(*xy(train), *xy(test))
+    assert torch.all(r2 >= 0.9), f"R^2 (d, alpha, tension) = {r2.tolist()}"
+
+
+def test_same_seed_same_rollout_other_seed_different():
+    a = _rollouts(seed=5, n=2, steps=30)
+    b = _rollouts(seed=5, n=2, steps=30)
+    c = _rollouts(seed=6, n=2, steps=30)
+    assert torch.equal(a["next", "observation"], b["next", "observation"])
+    assert torch.equal(a["action"], b["action"])
+    assert not torch.allclose(a["next", "observation"], c["next", "observation"])
+
+
+def test_when_commands_are_random_expect_workspace_never_left():
+    env = short_env(400, seed=3)
+    ws = env.workspace
+    gen = torch.Generator().manual_seed(0)
+    td = env.reset()
+    flags = []
+    for _ in range(400):
+        td["action"] = (torch.rand(2, generator=gen) * 2 - 1) * 0.12  # up to 2.4x the speed bound
+        td = env.step(td)["next"]
+        d, a = ws.to_polar(td["state", "gripper_xy"].double().numpy())
+        assert ws.contains(d, a, tol=1e-6)
+        # the rig (the paper's Aruco marker) stays within the gel's deflection of the workspace
+        assert ws.d_min - 2e-3 <= td["state", "cable_length"].item() <= ws.d_max + 2e-3
+        flags.append((td["safety", "projected"].item(), td["safety", "clipped"].item()))
+    assert any(p for p, _ in flags) and any(c for _, c in flags)
+
+
+def test_when_pushed_outwards_at_the_rim_expect_projection_flag_and_tangential_motion():
+    env = short_env(50, seed=0, start_length_m=0.32, start_angle_deg=0.0)
+    td = env.reset()
+    td["action"] = torch.tensor([0.03, 0.01])
+    nxt = env.step(td)["next"]
+    assert nxt["safety", "projected"].item()
+    applied = nxt["safety", "applied_action"].numpy()
+    assert applied[0] < 1e-3 and applied[1] == pytest.approx(0.01, rel=0.05)
+
+
+def test_when_action_is_not_finite_expect_value_error_before_physics():
+    env = short_env()
+    td = env.reset()
+    t0 = env.mj_data.time
+    td["action"] = torch.tensor([float("nan"), 0.0])
+    with pytest.raises(ValueError, match="'action'.*finite"):
+        env.step(td)
+    assert env.mj_data.time == t0
+
+
+def test_when_action_has_wrong_shape_expect_value_error_naming_key_and_shape():
+    env = short_env()
+    td = env.reset()
+    td["action"] = torch.zeros(3)
+    with pytest.raises(ValueError, match=r"'action' must have shape \[2\], got \[3\]"):
+        env.step(td)
+
+
+@pytest.mark.parametrize(
+    "section,field,value",
+    [("world", "cable_stiffness_n_per_m", 0.0), ("world", "cable_rest_length_m", 0.0),
+     ("world", "cable_rest_length_m", -0.1), ("gelsight", "shear_stiffness_n_per_m", -5.0),
+     ("gelsight", "rows", 0), ("world", "d_max_m", 0.1)],
+)
+def test_when_parameter_invalid_expect_error_naming_field(section, field, value):
+    with pytest.raises(ValueError, match=field):
+        CableEnv(**{section: {field: value}})
+
+
+def test_when_config_has_unknown_field_expect_error_naming_it():
+    with pytest.raises(ValueError, match="stifness"):
+        CableEnv(world={"stifness": 3.0})
+
+
+def test_when_physics_blows_up_expect_truncation_flag_and_logged_reason(caplog):
+    env = short_env()
+    td = env.reset()
+    last = td["tactile", "markers"].clone()
+    gid = env.mj_model.joint("gel_x").id
+    env.mj_model.jnt_stiffness[gid] = 1e13  # far beyond what the 2 ms step can integrate
+    td["action"] = torch.tensor([0.03, 0.0])
+    with caplog.at_level(logging.WARNING, logger="tactrl.envs._cable"):
+        nxt = env.step(td)["next"]
+    assert nxt["safety", "unstable"].item() and nxt["truncated"].item() and nxt["done"].item()
+    assert "instability" in caplog.text
+    assert torch.isfinite(nxt["observation"]).all()  # the last valid frame, not garbage
+    assert torch.equal(nxt["tactile", "markers"], last)
+
+
+def test_when_friction_is_low_expect_slip_and_relaxed_field():
+    env = CableEnv(world=CableWorldParams(episode_steps=100), gelsight={"friction_coefficient": 0.1}, seed=0)
+    td = env.reset()
+    cap = 0.1 * env.gel_params.grip_force_n  # mu N = 1.5 N, below the cable's tension at d ~ 0.3 m
+    slipped = False
+    for _ in range(25):
+        td["action"] = torch.tensor([0.03, 0.0])
+        td = env.step(td)["next"]
+        slipped |= td["safety", "slipped"].item()
+        assert np.linalg.norm(env.gel_force_n()) <= cap * 1.01
+    assert slipped
+    assert td["state", "cable_tension"].item() > cap  # the cable pulls harder than the gel can hold
+
+
+def test_serial_env_batches_cable_envs():
+    env = SerialEnv(2, lambda: short_env(10))
+    env.set_seed(0)
+    td = env.rollout(5, RandomSectorPolicy(seed=0))
+    assert td.shape == (2, 5) and td["next", "observation"].shape == (2, 5, 260)
+    assert not torch.equal(td[0]["next", "observation"], td[1]["next", "observation"])
+
+
+@pytest.mark.slow
+def test_parallel_env_batches_cable_envs():
+    from torchrl.envs import ParallelEnv
+
+    env = ParallelEnv(2, lambda: short_env(10))
+    try:
+        env.set_seed(0)
+        td = env.rollout(5, RandomSectorPolicy(seed=0))
+        assert td.shape == (2, 5)
+    finally:
+        env.close()
+
+
+def test_render_offscreen_or_explain():
+    env = short_env()
+    env.reset()
+    try:
+        frame = env.render()
+    except RuntimeError as err:
+        assert "MUJOCO_GL" in str(err)
+        pytest.skip(f"no OpenGL backend here: {err}")
+    assert frame.shape == (env.world.render_height, env.world.render_width, 3) and frame.dtype == np.uint8
+    assert frame.std() > 5  # not a blank image
