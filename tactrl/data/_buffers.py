@@ -5,7 +5,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from torchrl.data import LazyMemmapStorage, SliceSampler, TensorDictReplayBuffer
+from tensordict import TensorDict
+from torchrl.data import LazyMemmapStorage, SliceSampler, TensorDictReplayBuffer, TensorStorage
 
 TRAJ_KEY = ("collector", "traj_ids")
 
@@ -40,13 +41,30 @@ def save_buffer(buffer: TensorDictReplayBuffer, path: str | Path) -> Path:
     return path
 
 
-def load_sequence_buffer(path: str | Path, slice_len: int = 50, batch_size: int | None = None) -> TensorDictReplayBuffer:
-    """Reopen a buffer written by :func:`save_buffer` (memory-mapped, not read into RAM)."""
+def load_sequence_buffer(
+    path: str | Path, slice_len: int = 50, batch_size: int | None = None, length: int | None = None
+) -> TensorDictReplayBuffer:
+    """Reopen a buffer written by :func:`save_buffer` in place: its memmaps stay on disk and writable.
+
+    Further ``extend`` calls append after the saved rows (or after ``length`` rows, to drop a partly
+    written tail) and :func:`save_buffer` to the same ``path`` only refreshes metadata.
+    """
     path = Path(path)
     meta = path / "storage" / "storage_metadata.json"
     if not meta.is_file():
         raise FileNotFoundError(f"{path}: not a saved tactrl buffer (missing {meta.relative_to(path)})")
-    length = int(json.loads(meta.read_text())["len"])
-    buffer = sequence_buffer(None, capacity=max(length, 1), slice_len=slice_len, batch_size=batch_size)
-    buffer.loads(path)
+    try:
+        saved = int(json.loads(meta.read_text())["len"])
+    except (ValueError, KeyError) as err:
+        raise ValueError(f"{meta}: unreadable buffer metadata ({err}); the buffer was not saved completely") from err
+    data = TensorDict.load_memmap(path / "storage")
+    n = saved if length is None else int(length)
+    if not 0 <= n <= min(saved, data.shape[0]):
+        raise ValueError(f"{path}: length must be in [0, {saved}], got {length}")
+    storage = TensorStorage(storage=data)
+    storage._len = n  # TensorStorage assumes a given storage is full; the saved length says otherwise
+    sampler = SliceSampler(slice_len=slice_len, traj_key=TRAJ_KEY, strict_length=True)
+    buffer = TensorDictReplayBuffer(storage=storage, sampler=sampler,
+                                    batch_size=batch_size if batch_size is not None else 4 * slice_len)
+    buffer._writer._cursor = n % data.shape[0]  # the round-robin writer appends after the kept rows
     return buffer

@@ -14,6 +14,8 @@ from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
+from ._buffers import TRAJ_KEY
+
 
 @dataclass
 class CollectStats:
@@ -44,35 +46,45 @@ def collect_episodes(
     hooks: Iterable[BatchHook] = (),
     progress: bool = True,
     seed: int | None = None,
+    done: CollectStats | None = None,
+    on_batch: Callable[[CollectStats], None] | None = None,
 ) -> CollectStats:
     """Run ``episodes`` full episodes of ``episode_steps`` through a :class:`torchrl.collectors.Collector`.
 
     Each Collector batch holds exactly one episode per env (``frames_per_batch = n_envs *
     episode_steps``), so trajectories stay contiguous in ``buffer`` (flattened ``[n_envs * T]``) and
     keep the Collector's ``("collector","traj_ids")``. ``hooks`` see every batch ``[n_envs, T]`` (e.g. a
-    recorder); ``logger`` gets per-batch scalars.
+    recorder); ``logger`` gets per-batch scalars; ``on_batch`` runs after each batch is in ``buffer``
+    (checkpointing). ``done``: totals of an earlier, resumed part of the run; ``episodes`` counts both.
     """
     if episodes < 1 or episode_steps < 1:
         raise ValueError(f"episodes and episode_steps must be >= 1, got {episodes}, {episode_steps}")
+    stats = CollectStats() if done is None else CollectStats(done.pairs, done.episodes, done.sim_seconds,
+                                                             done.wall_seconds, list(done.batches))
+    if stats.episodes >= episodes:
+        return stats
     env = make_env()
+    if seed is not None:
+        env.set_seed(seed)  # before the Collector's first reset
+        torch.manual_seed(seed)
     n_envs = max(int(env.batch_size.numel()), 1)
     frames_per_batch = n_envs * episode_steps
-    n_batches = -(-episodes // n_envs)
+    n_batches = -(-(episodes - stats.episodes) // n_envs)
     collector = Collector(
         env, policy, frames_per_batch=frames_per_batch, total_frames=n_batches * frames_per_batch,
         max_frames_per_traj=episode_steps, reset_at_each_iter=False, split_trajs=False,
         auto_register_policy_transforms=False,
     )
-    if seed is not None:
-        collector.set_seed(seed)
-    stats = CollectStats()
-    start = time.perf_counter()
-    bar = tqdm(total=episodes, desc="collect", unit="episode", disable=not progress)
+    offset = stats.episodes
+    start = time.perf_counter() - stats.wall_seconds
+    bar = tqdm(total=episodes, initial=stats.episodes, desc="collect", unit="episode", disable=not progress)
     try:
         for i, batch in enumerate(collector):
             batch = batch.reshape(n_envs, episode_steps) if batch.ndim == 1 else batch
             take = min(n_envs, episodes - stats.episodes)
             batch = batch[:take]
+            if offset:  # a resumed run numbers its trajectories after the earlier part's
+                batch.set(TRAJ_KEY, batch.get(TRAJ_KEY) + offset)
             for hook in hooks:
                 hook(batch)
             if buffer is not None:
@@ -86,6 +98,8 @@ def collect_episodes(
             if logger is not None:
                 for k, v in row.items():
                     logger.log_scalar(k, v, step=stats.pairs)
+            if on_batch is not None:
+                on_batch(stats)
             bar.update(take)
             bar.set_postfix(x_realtime=f"{stats.realtime_factor:.0f}")
             if stats.episodes >= episodes:

@@ -21,6 +21,7 @@ from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from ..sensors import GelSightModel, GelSightParams, coulomb_slip
+from ._seeding import EpisodeSeeder
 from ._mujoco import InstabilityMonitor, OffscreenRenderer, load_model, name2id
 from ._validation import check_action, coerce_params
 from ._workspace import PolarWorkspace
@@ -117,11 +118,14 @@ class CableEnv(EnvBase):
       projection; ``("safety","projected")``, ``("safety","clipped")``, ``("safety","slipped")``,
       ``("safety","unstable")`` ``[1]`` bool flags.
     - ``("time","sim")`` ``[1]`` float64: seconds since the episode started.
+    - ``("meta","episode_seed")`` ``[1]`` int64: the seed of this episode; pass it back as
+      ``("meta","reset_seed")`` to ``reset`` to replay the episode.
 
     Args:
         world: :class:`CableWorldParams` (or a mapping of its fields).
         gelsight: :class:`~tactrl.sensors.GelSightParams` (or a mapping).
-        seed: seeds start angles and sensor noise; same seed, same rollout.
+        seed: seeds start angles and sensor noise, episode by episode (see ``tactrl.envs._seeding``).
+        first_episode: index of the first episode after seeding (a resumed collection skips ahead).
         from_pixels: add ``"pixels"`` ``[H, W, 3]`` uint8 frames (needs an OpenGL backend).
     """
 
@@ -132,6 +136,7 @@ class CableEnv(EnvBase):
         world: CableWorldParams | dict[str, Any] | None = None,
         gelsight: GelSightParams | dict[str, Any] | None = None,
         seed: int | None = None,
+        first_episode: int = 0,
         from_pixels: bool = False,
         device: str | torch.device = "cpu",
     ) -> None:
@@ -149,7 +154,9 @@ class CableEnv(EnvBase):
                                            self.world.camera)
         self.sensor = GelSightModel(self.gel_params)
         self._substeps = round(self.world.step_s / self.world.timestep_s) // int(self.world.interp_chunks)
-        self._rng = np.random.default_rng(seed)
+        self._seeder = EpisodeSeeder(first_episode)
+        self._episode_seed = 0
+        self._rng = np.random.default_rng(0)
         self._grasp = np.zeros(2)
         self._indentation = 0.0
         self._baseline = np.zeros((self.sensor.num_markers, 2))
@@ -213,6 +220,7 @@ class CableEnv(EnvBase):
                 projected=flag(), clipped=flag(), slipped=flag(), unstable=flag(),
             ),
             time=Composite(sim=Unbounded(shape=(1,), dtype=f64)),
+            meta=Composite(episode_seed=Unbounded(shape=(1,), dtype=torch.int64)),
         )
         if self.from_pixels:
             obs["pixels"] = Bounded(low=0, high=255, shape=(self.world.render_height, self.world.render_width, 3),
@@ -298,11 +306,13 @@ class CableEnv(EnvBase):
 
     # ------------------------------------------------------------------ EnvBase
     def _set_seed(self, seed: int | None) -> None:
-        self._rng = np.random.default_rng(seed)
-        self.sensor.seed(int(self._rng.integers(2**63 - 1)))
+        self._seeder.set_base(seed)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         m, d, w = self._model, self._data, self.world
+        self._episode_seed = self._seeder.next(tensordict)
+        self._rng = np.random.default_rng(self._episode_seed)
+        self.sensor.seed(int(self._rng.integers(2**63 - 1)))
         mujoco.mj_resetData(m, d)
         m.qpos_spring[:] = self._spring0
         ws = self.workspace
@@ -363,6 +373,7 @@ class CableEnv(EnvBase):
                 "unstable": torch.as_tensor(unstable),
             },
             "time": {"sim": torch.tensor([self._data.time - self._t0], dtype=torch.float64)},
+            "meta": {"episode_seed": torch.tensor([self._episode_seed], dtype=torch.int64)},
         }
         if self.from_pixels:
             out["pixels"] = torch.from_numpy(self.render())

@@ -5,24 +5,28 @@ cut into segments of ``segment_s`` seconds, grouped in cycles of ``sectors`` seg
 every sector is visited once, in a random order, and each segment's direction is drawn from its
 sector at ``resolution_deg`` resolution. The magnitude is fixed (3 cm/s in the paper).
 
+Directions are drawn when an env's clock ``("time","sim")`` reads 0 (a fresh episode), from a
+generator seeded by the policy's seed and the env's ``("meta","episode_seed")``: an episode's
+commands depend only on those two seeds, so a resumed or replayed episode gets the same ones.
+
 The paper does not give the segment length. One 15 s segment per sector (90 s / 6) carries a 3 cm/s
 command 45 cm, past the 12 cm-deep default workspace, so 87 % of steps were pinned at its boundary
 (measured with seed 3, 4 rollouts); 2 s segments (6 cm moves) keep the cable inside and cover it. The segment is chosen from the episode clock ``("time","sim")``, and new
-directions are drawn whenever an env's clock reads 0 (a fresh episode), so the policy needs no
-episode bookkeeping and works on batched envs.
+the policy needs no episode bookkeeping and works on batched envs.
 """
 
 from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from tensordict.nn import TensorDictModule
 from torch import nn
 
 
 class SectorCommand(nn.Module):
-    """``time [*B, 1]`` (s since reset) -> planar velocity ``[*B, 2]`` (m/s)."""
+    """``time [*B, 1]`` (s since reset), ``episode_seed [*B, 1]`` -> planar velocity ``[*B, 2]`` (m/s)."""
 
     def __init__(
         self,
@@ -52,25 +56,34 @@ class SectorCommand(nn.Module):
         self.resolution_deg = float(resolution_deg)
         self.segment_s = float(segment_s)
         self.cycles = int(cycles)  # cycles drawn per episode; later segments wrap around
-        self._gen = torch.Generator().manual_seed(0 if seed is None else int(seed))
-        if seed is None:
-            self._gen.seed()
+        self.seed = int(torch.randint(0, 2**62, (1,)).item()) if seed is None else int(seed)
+        self._gen = torch.Generator().manual_seed(self.seed)
         self._angles: torch.Tensor | None = None  # [N, cycles * sectors] radians, in visiting order
 
-    def _draw(self, n: int) -> torch.Tensor:
+    def _draw(self, n: int, gen: torch.Generator) -> torch.Tensor:
         shape = (n, self.cycles, self.sectors)
-        order = torch.argsort(torch.rand(shape, generator=self._gen), dim=-1)
-        offset = torch.randint(0, self.choices, shape, generator=self._gen)
+        order = torch.argsort(torch.rand(shape, generator=gen), dim=-1)
+        offset = torch.randint(0, self.choices, shape, generator=gen)
         return torch.deg2rad(order * self.width_deg + offset * self.resolution_deg).reshape(n, -1)
 
-    def forward(self, time_s: torch.Tensor) -> torch.Tensor:
+    def _draw_for(self, episode_seeds: torch.Tensor | None, n: int) -> torch.Tensor:
+        if episode_seeds is None:
+            return self._draw(n, self._gen)
+        rows = []
+        for s in episode_seeds.tolist():
+            mixed = int(np.random.SeedSequence([self.seed, int(s) & (2**63 - 1)]).generate_state(1, np.uint64)[0])
+            rows.append(self._draw(1, torch.Generator().manual_seed(mixed & (2**63 - 1))))
+        return torch.cat(rows)
+
+    def forward(self, time_s: torch.Tensor, episode_seed: torch.Tensor | None = None) -> torch.Tensor:
         t = time_s.reshape(-1)
         n = t.numel()
+        seeds = None if episode_seed is None else episode_seed.reshape(-1)
         if self._angles is None or self._angles.shape[0] != n:
-            self._angles = self._draw(n)
+            self._angles = self._draw_for(seeds, n)
         fresh = t <= 1e-9
         if fresh.any():
-            self._angles[fresh] = self._draw(int(fresh.sum()))
+            self._angles[fresh] = self._draw_for(None if seeds is None else seeds[fresh], int(fresh.sum()))
         segment = (t / self.segment_s + 1e-9).floor().long().clamp_min(0) % self._angles.shape[1]
         angle = self._angles.gather(1, segment[:, None]).squeeze(1)
         v = self.speed * torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)
@@ -78,9 +91,9 @@ class SectorCommand(nn.Module):
 
 
 class RandomSectorPolicy(TensorDictModule):
-    """TensorDictModule reading ``("time","sim")`` and writing ``"action"`` (see :class:`SectorCommand`)."""
+    """Reads ``("time","sim")``, ``("meta","episode_seed")``; writes ``"action"`` (see :class:`SectorCommand`)."""
 
     def __init__(self, speed_m_per_s: float = 0.03, sectors: int = 6, resolution_deg: float = 5.0,
                  segment_s: float = 2.0, cycles: int = 64, seed: int | None = None) -> None:
         super().__init__(SectorCommand(speed_m_per_s, sectors, resolution_deg, segment_s, cycles, seed),
-                         in_keys=[("time", "sim")], out_keys=["action"])
+                         in_keys=[("time", "sim"), ("meta", "episode_seed")], out_keys=["action"])

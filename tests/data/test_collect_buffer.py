@@ -30,3 +30,36 @@ def test_collector_fills_buffer_with_whole_episodes_and_slices_stay_in_one(tmp_p
         assert torch.all(seq[TRAJ_KEY] == seq[TRAJ_KEY][:, :1])  # never crosses an episode boundary
         dt = seq["next", "time", "sim"].squeeze(-1).diff(dim=1)
         torch.testing.assert_close(dt, torch.full_like(dt, 0.2))  # consecutive steps
+
+
+def test_saved_buffer_reopens_in_place_and_appends(tmp_path):
+    from tensordict import TensorDict
+
+    from tactrl.data import load_sequence_buffer, save_buffer
+
+    def rows(start, n, traj):
+        return TensorDict({"x": torch.arange(start, start + n, dtype=torch.float32)[:, None],
+                           TRAJ_KEY: torch.full((n,), traj)}, [n])
+
+    buf = sequence_buffer(tmp_path / "b", capacity=100, slice_len=5)
+    buf.extend(rows(0, 20, 0))
+    buf.extend(rows(20, 20, 1))
+    save_buffer(buf, tmp_path / "b")
+    again = load_sequence_buffer(tmp_path / "b", slice_len=5, length=20)  # drop the second trajectory
+    assert len(again) == 20
+    again.extend(rows(100, 20, 2))
+    save_buffer(again, tmp_path / "b")
+    final = load_sequence_buffer(tmp_path / "b", slice_len=5)
+    x = final[:]["x"].squeeze(-1)
+    torch.testing.assert_close(x, torch.cat([torch.arange(20.0), torch.arange(100.0, 120.0)]))
+    seq = final.sample(10).reshape(2, 5)
+    assert torch.all(seq[TRAJ_KEY] == seq[TRAJ_KEY][:, :1])
+
+
+def test_when_buffer_folder_is_not_a_saved_buffer_expect_error_naming_it(tmp_path):
+    import pytest
+
+    from tactrl.data import load_sequence_buffer
+
+    with pytest.raises(FileNotFoundError, match="storage_metadata.json"):
+        load_sequence_buffer(tmp_path)

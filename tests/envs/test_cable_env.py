@@ -234,3 +234,31 @@ def test_render_offscreen_or_explain():
         pytest.skip(f"no OpenGL backend here: {err}")
     assert frame.shape == (env.world.render_height, env.world.render_width, 3) and frame.dtype == np.uint8
     assert frame.std() > 5  # not a blank image
+
+
+def test_from_pixels_adds_frames_to_every_step():
+    env = CableEnv(world=CableWorldParams(episode_steps=5, render_width=64, render_height=48), from_pixels=True, seed=0)
+    try:
+        env.render()
+    except RuntimeError as err:
+        pytest.skip(f"no OpenGL backend here: {err}")
+    check_env_specs(env)
+    td = env.rollout(3, RandomSectorPolicy(seed=0))
+    assert td["next", "pixels"].shape == (3, 48, 64, 3) and td["next", "pixels"].dtype == torch.uint8
+
+
+def test_reset_seed_replays_one_episode_and_first_episode_skips_ahead():
+    policy = RandomSectorPolicy(seed=1)
+    env = short_env(20, seed=4)
+    eps = [env.rollout(20, policy, break_when_any_done=False) for _ in range(3)]
+    seeds = [int(e["meta", "episode_seed"][0]) for e in eps]
+    assert len(set(seeds)) == 3 and all(torch.all(e["meta", "episode_seed"] == s) for e, s in zip(eps, seeds))
+    # episode 2 alone, from its seed, on a fresh env: bit-identical
+    other = short_env(20, seed=123)
+    td = other.reset(TensorDict({"meta": {"reset_seed": torch.tensor([seeds[2]])}}, batch_size=[]))
+    replay = other.rollout(20, RandomSectorPolicy(seed=1), auto_reset=False, tensordict=td, break_when_any_done=False)
+    assert torch.equal(replay["next", "observation"], eps[2]["next", "observation"])
+    # a resumed env (first_episode=2) starts where the first left off
+    resumed = CableEnv(world=CableWorldParams(episode_steps=20), seed=4, first_episode=2)
+    again = resumed.rollout(20, RandomSectorPolicy(seed=1), break_when_any_done=False)
+    assert torch.equal(again["next", "observation"], eps[2]["next", "observation"])

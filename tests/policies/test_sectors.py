@@ -48,10 +48,15 @@ def test_same_seed_same_commands():
     assert torch.equal(a, b) and not torch.equal(a, c)
 
 
-def test_policy_module_reads_time_and_writes_action():
-    td = TensorDict({"time": {"sim": torch.zeros(3, 1, dtype=torch.float64)}}, batch_size=[3])
+def test_policy_module_reads_time_and_episode_seed_and_writes_action():
+    td = TensorDict({"time": {"sim": torch.zeros(3, 1, dtype=torch.float64)},
+                     "meta": {"episode_seed": torch.tensor([[7], [8], [7]])}}, batch_size=[3])
     out = RandomSectorPolicy(seed=0)(td)
     assert out["action"].shape == (3, 2) and out["action"].dtype == torch.float32
+    torch.testing.assert_close(out["action"][0], out["action"][2])  # same episode seed, same commands
+    assert not torch.allclose(out["action"][0], out["action"][1])
+    again = RandomSectorPolicy(seed=0)(td.clone())
+    torch.testing.assert_close(again["action"], out["action"])  # independent of the policy's history
 
 
 @pytest.mark.parametrize("kw", [{"speed_m_per_s": 0}, {"sectors": 0}, {"resolution_deg": 61}, {"segment_s": -1}])

@@ -95,3 +95,52 @@ def test_readme_test_command_is_what_ci_runs():
     assert test_cmd in ci.splitlines(), f"{test_cmd!r} is not a line of .ci/run"
     main_cmd = next(b for b in blocks if "recipes/" in b and "pip install" in b).strip()
     assert shlex.split(main_cmd)[0] == "python3.11" and Path(ROOT / shlex.split(main_cmd)[-1]).exists()
+
+
+def test_killed_collection_resumes_to_the_same_dataset(tmp_path):
+    """SIGKILL mid-run, then ``resume=true`` in the same folder: same buffer as an uninterrupted run."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    args = ["collect.rollouts=6", "env.world.episode_steps=80", "collect.progress=false", "seed=5"]
+    script = str(ROOT / "recipes" / "collect.py")
+    killed = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, script, *args, f"hydra.run.dir={killed}"], cwd=tmp_path,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    progress = killed / "checkpoints" / "collect.json"
+    deadline = time.time() + 120
+    while time.time() < deadline and proc.poll() is None:
+        if progress.exists() and json.loads(progress.read_text() or '{"episodes": 0}')["episodes"] >= 2:
+            break
+        time.sleep(0.02)
+    if proc.poll() is not None:
+        pytest.skip("the run finished before it could be killed")
+    os.kill(proc.pid, signal.SIGKILL)
+    proc.wait()
+    assert not (killed / "summary.json").exists()
+    resumed = subprocess.run([sys.executable, script, *args, "resume=true", f"hydra.run.dir={killed}"], cwd=tmp_path,
+                             capture_output=True, text=True, timeout=300)
+    assert resumed.returncode == 0, resumed.stderr[-3000:]
+    summary = json.loads((killed / "summary.json").read_text())
+    assert summary["episodes"] == 6 and summary["resumed_from_episode"] >= 2
+    whole = tmp_path / "whole"
+    ref = subprocess.run([sys.executable, script, *args, f"hydra.run.dir={whole}"], cwd=tmp_path,
+                         capture_output=True, text=True, timeout=300)
+    assert ref.returncode == 0, ref.stderr[-3000:]
+    a = load_sequence_buffer(killed / "buffer")[:]
+    b = load_sequence_buffer(whole / "buffer")[:]
+    assert torch.equal(a["next", "observation"], b["next", "observation"])
+    assert torch.equal(a["action"], b["action"])
+    assert torch.equal(a["collector", "traj_ids"], b["collector", "traj_ids"])  # numbered on, not restarted
+
+
+def test_when_folder_already_has_a_buffer_expect_refusal_without_resume(recipe, tmp_path):
+    out = tmp_path / "run"
+    assert recipe("collect", *TINY, f"hydra.run.dir={out}").returncode == 0
+    before = (out / "summary.json").read_text()
+    proc = recipe("collect", *TINY, f"hydra.run.dir={out}")
+    assert proc.returncode != 0 and "resume=true" in proc.stderr
+    assert (out / "summary.json").read_text() == before  # nothing overwritten
