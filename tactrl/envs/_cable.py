@@ -288,6 +288,10 @@ class CableEnv(EnvBase):
         self._advance(None, seconds / 2)
         self._grasp = target
 
+    def tactile_frame(self) -> np.ndarray:
+        """A fresh marker frame relative to the episode's baseline ``[M, 2]`` (mm), as a step would report."""
+        return self._read_markers() - self._baseline
+
     def gel_force_n(self) -> np.ndarray:
         """Tangential force the gel exerts on the rig ``[2]`` (N): ``-k_gel * elastic deflection``."""
         return -self.gel_params.shear_stiffness_n_per_m * self._gel_state().shear_mm * 1e-3
@@ -352,7 +356,7 @@ class CableEnv(EnvBase):
         if unstable[0]:
             markers = self._last_markers  # never hand out garbage: repeat the last valid frame
         else:
-            markers = self._read_markers() - self._baseline
+            markers = self.tactile_frame()
             self._last_markers = markers
         length, angle, tension = self.cable_state() if not unstable[0] else (math.nan,) * 3
         markers_t = torch.as_tensor(markers, dtype=torch.float32)

@@ -59,6 +59,7 @@ class SectorCommand(nn.Module):
         self.seed = int(torch.randint(0, 2**62, (1,)).item()) if seed is None else int(seed)
         self._gen = torch.Generator().manual_seed(self.seed)
         self._angles: torch.Tensor | None = None  # [N, cycles * sectors] radians, in visiting order
+        self._velocity = torch.zeros(0, 0, 2)
 
     def _draw(self, n: int, gen: torch.Generator) -> torch.Tensor:
         shape = (n, self.cycles, self.sectors)
@@ -79,15 +80,18 @@ class SectorCommand(nn.Module):
         t = time_s.reshape(-1)
         n = t.numel()
         seeds = None if episode_seed is None else episode_seed.reshape(-1)
+        fresh = t <= 1e-9
         if self._angles is None or self._angles.shape[0] != n:
             self._angles = self._draw_for(seeds, n)
-        fresh = t <= 1e-9
-        if fresh.any():
+        elif fresh.any():
             self._angles[fresh] = self._draw_for(None if seeds is None else seeds[fresh], int(fresh.sum()))
+        else:
+            fresh = None
+        if fresh is not None:  # commands of every segment, [N, K, 2] m/s
+            self._velocity = (self.speed * torch.stack([torch.cos(self._angles), torch.sin(self._angles)], -1)).float()
         segment = (t / self.segment_s + 1e-9).floor().long().clamp_min(0) % self._angles.shape[1]
-        angle = self._angles.gather(1, segment[:, None]).squeeze(1)
-        v = self.speed * torch.stack([torch.cos(angle), torch.sin(angle)], dim=-1)
-        return v.reshape(*time_s.shape[:-1], 2).to(torch.float32)
+        v = self._velocity[torch.arange(n), segment]
+        return v.reshape(*time_s.shape[:-1], 2)
 
 
 class RandomSectorPolicy(TensorDictModule):

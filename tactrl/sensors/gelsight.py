@@ -136,6 +136,7 @@ class GelSightModel:
         self._phase: np.ndarray | None = None
         self._direction: np.ndarray | None = None
         self._last: np.ndarray | None = None
+        self._kernel_cache: tuple[bytes, tuple[np.ndarray, ...]] | None = None
 
     @property
     def num_markers(self) -> int:
@@ -164,21 +165,34 @@ class GelSightModel:
         batch = shear.shape[0]
         twist = np.broadcast_to(np.asarray(twist_rad, dtype=np.float64), (batch,))
         depth = np.broadcast_to(np.asarray(indentation_mm, dtype=np.float64), (batch,))
-        centre = np.zeros((batch, 2)) if centre_mm is None else np.broadcast_to(
-            np.asarray(centre_mm, dtype=np.float64), (batch, 2))
-        rel = self.markers_mm[None, :, :] - centre[:, None, :]  # [B, M, 2]
-        r2 = np.einsum("bmi,bmi->bm", rel, rel)
-        outside2 = np.maximum(np.sqrt(r2) - p.contact_radius_mm, 0.0) ** 2
-        w_shear = np.exp(-outside2 / (2 * p.shear_decay_mm**2))
-        w_twist = np.exp(-outside2 / (2 * p.twist_decay_mm**2))
-        w_dil = np.exp(-r2 / (2 * p.dilation_decay_mm**2))
+        rel, w_shear, w_twist, w_dil = self._kernels(centre_mm, batch)
         c, s = np.cos(twist)[:, None], np.sin(twist)[:, None]
         rot_minus_i = np.stack([(c - 1) * rel[..., 0] - s * rel[..., 1],
                                 s * rel[..., 0] + (c - 1) * rel[..., 1]], axis=-1)
-        out = shear[:, None, :] * w_shear[..., None]
-        out += rot_minus_i * w_twist[..., None]
-        out += (p.dilation_gain * depth / p.contact_radius_mm)[:, None, None] * rel * w_dil[..., None]
+        out = shear[:, None, :] * w_shear
+        out += rot_minus_i * w_twist
+        out += (p.dilation_gain * depth / p.contact_radius_mm)[:, None, None] * rel * w_dil
         return out
+
+    def _kernels(self, centre_mm: np.ndarray | None, batch: int) -> tuple[np.ndarray, ...]:
+        """``rel [B, M, 2]`` and the weights ``w [B, M, 1]`` of shear, twist, dilation for the patch centres.
+
+        Cached per centre: the patch only moves when the rig slips, so a step usually reuses them.
+        """
+        p = self.params
+        centre = np.zeros((batch, 2)) if centre_mm is None else np.broadcast_to(
+            np.asarray(centre_mm, dtype=np.float64), (batch, 2))
+        key = centre.tobytes()
+        if self._kernel_cache is not None and self._kernel_cache[0] == key:
+            return self._kernel_cache[1]
+        rel = self.markers_mm[None, :, :] - centre[:, None, :]
+        r2 = np.einsum("bmi,bmi->bm", rel, rel)
+        outside2 = np.maximum(np.sqrt(r2) - p.contact_radius_mm, 0.0) ** 2
+        kernels = (rel, np.exp(-outside2 / (2 * p.shear_decay_mm**2))[..., None],
+                   np.exp(-outside2 / (2 * p.twist_decay_mm**2))[..., None],
+                   np.exp(-r2 / (2 * p.dilation_decay_mm**2))[..., None])
+        self._kernel_cache = (key, kernels)
+        return kernels
 
     def reset(self, batch: int = 1) -> None:
         """Draw per-marker oscillation phases/directions for ``batch`` sensors; forget dropout state."""

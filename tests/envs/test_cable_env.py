@@ -69,9 +69,8 @@ def test_tension_direction_follows_alpha():
         fx, fy = env.gel_force_n()
         # the gel pulls the rig away from the anchor, i.e. along +alpha; the cable pulls towards it
         assert math.degrees(math.atan2(fy, fx)) == pytest.approx(alpha_deg, abs=2.0)
-        td = env._observation(np.zeros(2), *(np.zeros(1, bool),) * 4)
         centre = np.linalg.norm(env.sensor.markers_mm, axis=-1) < 2.0
-        ux, uy = td["tactile", "markers"].numpy()[centre].mean(axis=0)
+        ux, uy = env.tactile_frame()[centre].mean(axis=0)
         # markers at the patch move with the rig: towards the anchor, alpha + 180 deg
         diff = (math.degrees(math.atan2(uy, ux)) - (alpha_deg + 180) + 180) % 360 - 180
         assert abs(diff) < 5.0
