@@ -7,7 +7,7 @@ defaults:
   - collect_schema
   - env: cable
   - policy: random_sectors
-  - recorder: "off"
+  - recorder: mcap
   - logger: csv
   - run_dirs
   - override hydra/launcher: joblib

@@ -13,8 +13,9 @@ from typing import Any
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
-from .envs import CableWorldParams
-from .sensors import GelSightParams
+from .envs import CableWorldParams, PageWorldParams
+from .primitives import FAMILIES, DemoParams
+from .sensors import BioTacParams, GelSightParams
 
 
 @dataclass
@@ -25,6 +26,7 @@ class CableEnvConfig:
     world: CableWorldParams = field(default_factory=CableWorldParams)
     gelsight: GelSightParams = field(default_factory=GelSightParams)
     seed: int | None = None
+    first_episode: int = 0  # set by a resumed collection
     from_pixels: bool = False
 
 
@@ -43,10 +45,17 @@ class RandomSectorsConfig:
 
 @dataclass
 class RecorderConfig:
-    """``conf/recorder/*.yaml``: ``kind`` is ``off`` or ``mcap`` (options for mcap in ``options``)."""
+    """``conf/recorder/*.yaml``: ``kind`` is ``off`` or ``mcap`` (:class:`tactrl.record.Recorder` options)."""
 
     kind: str = "off"
-    options: dict[str, Any] = field(default_factory=dict)
+    file: str = "collect.mcap"  # under the run folder's recordings/; a resumed run adds collect.1.mcap, ...
+    chunk_kib: int = 64  # a SIGKILL loses at most the open chunk
+    compression: str = "zstd"  # zstd | lz4 | none
+    crc: bool = True
+    fsync: bool = False  # fsync each chunk (power-loss safety, slower)
+    time_key: str = "time/sim"
+    exclude: list[str] = field(default_factory=list)  # keys (a/b) not to record
+    multirate: dict[str, Any] = field(default_factory=dict)  # key -> {axis, rate_hz}: sub-step samples
 
 
 @dataclass
@@ -73,11 +82,62 @@ class CollectRecipeConfig:
     """``conf/collect.yaml``."""
 
     seed: int = 0
+    resume: bool = False  # continue the run in this folder (hydra.run.dir=...) where it stopped
     env: Any = MISSING
     policy: Any = MISSING
     recorder: RecorderConfig = field(default_factory=RecorderConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     collect: CollectConfig = field(default_factory=CollectConfig)
+
+
+@dataclass
+class ReplayRecipeConfig:
+    """``conf/replay.yaml``: recordings -> replay buffer, determinism check, per-channel statistics."""
+
+    recordings: str = MISSING  # an .mcap file or a folder of them (e.g. <collect run>/recordings)
+    topics: list[str] | None = None  # keep only these channels (/tactile/markers, ...)
+    start_s: float | None = None  # log-time window (s, as a viewer shows it)
+    end_s: float | None = None
+    strict: bool = False  # raise on damage instead of warning and keeping the intact part
+    buffer: bool = True  # (a) rebuild a replay buffer under <run>/buffer
+    slice_len: int = 50  # §3.4.2: sequences of 50 datapoints
+    rerun_episodes: int = 2  # (b) re-run this many episodes' actions in the env (-1: all, 0: skip)
+    stats: bool = True  # (c) per-channel statistics
+
+
+@dataclass
+class PageFlipEnvConfig:
+    """``conf/env/page_flip.yaml``: :class:`tactrl.envs.PageFlipEnv`."""
+
+    _target_: str = "tactrl.envs.PageFlipEnv"
+    world: PageWorldParams = field(default_factory=PageWorldParams)
+    biotac: BioTacParams = field(default_factory=BioTacParams)
+    page: str | None = None  # "small" | "large"; overrides world.page
+    seed: int | None = None
+    first_episode: int = 0  # set by a resumed collection
+    from_pixels: bool = False
+    max_joint_speed_rad_per_s: float = 3.0
+
+
+@dataclass
+class FlipDemosConfig:
+    """What ``recipes/flip_demos.py`` rolls out (§2.4.3: 15 rollouts per family, fig. 2.3)."""
+
+    pages: list[str] = field(default_factory=lambda: ["small", "large"])
+    families: list[str] = field(default_factory=lambda: list(FAMILIES))
+    rollouts: int = 15  # §2.4.3 / fig. 2.3: 15 rollouts of each family
+    demos: DemoParams = field(default_factory=DemoParams)
+    progress: bool = True
+
+
+@dataclass
+class FlipDemosRecipeConfig:
+    """``conf/flip_demos.yaml``."""
+
+    seed: int = 0
+    env: Any = MISSING
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    flip: FlipDemosConfig = field(default_factory=FlipDemosConfig)
 
 
 _REGISTERED = False
@@ -93,16 +153,23 @@ def register_configs() -> ConfigStore:
         cs.store(group="recorder", name="recorder_schema", node=RecorderConfig)
         cs.store(group="logger", name="logger_schema", node=LoggerConfig)
         cs.store(name="collect_schema", node=CollectRecipeConfig)
+        cs.store(group="env", name="page_flip_schema", node=PageFlipEnvConfig)
+        cs.store(name="flip_demos_schema", node=FlipDemosRecipeConfig)
+        cs.store(name="replay_schema", node=ReplayRecipeConfig)
         _REGISTERED = True
     return cs
 
 
 __all__ = [
+    "FlipDemosConfig",
+    "FlipDemosRecipeConfig",
+    "PageFlipEnvConfig",
     "CableEnvConfig",
     "CollectConfig",
     "CollectRecipeConfig",
     "LoggerConfig",
     "RandomSectorsConfig",
     "RecorderConfig",
+    "ReplayRecipeConfig",
     "register_configs",
 ]

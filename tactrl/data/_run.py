@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import logging
 from contextlib import ExitStack
 from pathlib import Path
@@ -12,18 +13,19 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig
 from torchrl.envs import EnvBase, ParallelEnv, SerialEnv
 
-from ..runs import RunDir
-from ._buffers import save_buffer, sequence_buffer
-from ._collect import collect_episodes
+from ..runs import RunDir, atomic_write_json
+from ._buffers import load_sequence_buffer, save_buffer, sequence_buffer
+from ._collect import CollectStats, collect_episodes
 
 log = logging.getLogger(__name__)
 
 
-def make_env_factory(env_cfg: DictConfig, num_envs: int = 1, parallel: bool = True):
-    """A picklable-enough factory building the configured env (or a batch of them)."""
+def make_env_factory(env_cfg: DictConfig, num_envs: int = 1, parallel: bool = True, first_episode: int = 0):
+    """A factory building the configured env (or a batch of them), starting at ``first_episode``."""
 
     def single() -> EnvBase:
-        return instantiate(env_cfg, _convert_="object")
+        extra = {"first_episode": first_episode} if first_episode else {}
+        return instantiate(env_cfg, _convert_="object", **extra)
 
     if num_envs <= 1:
         return single
@@ -40,16 +42,24 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     step_s = float(probe.world.step_s)
     params = probe.params_dict() if hasattr(probe, "params_dict") else {}
     probe.close()
-    make_env = make_env_factory(cfg.env, int(c.num_envs), bool(c.parallel))
+    n_envs = max(int(c.num_envs), 1)
+    buffer, done = _open_buffer(run, cfg, episode_steps, step_s, n_envs)
+    make_env = make_env_factory(cfg.env, n_envs, bool(c.parallel), first_episode=done.episodes // n_envs)
     policy = instantiate(cfg.policy, seed=int(cfg.seed))
-    buffer = sequence_buffer(run.root / "buffer", capacity=int(c.rollouts) * episode_steps, slice_len=int(c.slice_len))
     logger = run.logger(cfg.logger.kind)
+
+    def checkpoint(stats: CollectStats) -> None:
+        save_buffer(buffer, run.root / "buffer")  # in place: metadata only
+        atomic_write_json(run.checkpoints / "collect.json", {"episodes": stats.episodes, "pairs": stats.pairs,
+                                                             "wall_seconds": stats.wall_seconds})
+
     with ExitStack() as stack:
-        hooks = open_recorder_hooks(cfg, run, params, stack)
+        hooks = open_recorder_hooks(cfg, run, params, stack, model_path=getattr(probe, "model_path", None))
         stats = collect_episodes(make_env, policy, episodes=int(c.rollouts), episode_steps=episode_steps,
                                  step_s=step_s, buffer=buffer, logger=logger, hooks=hooks,
-                                 progress=bool(c.progress), seed=int(cfg.seed))
+                                 progress=bool(c.progress), seed=int(cfg.seed), done=done, on_batch=checkpoint)
     save_buffer(buffer, run.root / "buffer")
+    resumed = done.episodes
     data = buffer[:]
     summary: dict[str, Any] = {
         "pairs": stats.pairs,
@@ -58,6 +68,7 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         "wall_seconds": stats.wall_seconds,
         "realtime_factor": stats.realtime_factor,
         "seed": int(cfg.seed),
+        "resumed_from_episode": resumed,
         "buffer_dir": str(run.root / "buffer"),
         "slice_len": int(c.slice_len),
     }
@@ -79,12 +90,52 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     return summary
 
 
-def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], stack: ExitStack) -> list:
-    """Batch hooks for ``cfg.recorder`` (``off``: none)."""
+def _open_buffer(run: RunDir, cfg: DictConfig, episode_steps: int, step_s: float,
+                 n_envs: int) -> tuple[Any, CollectStats]:
+    """A fresh buffer, or with ``resume=true`` the run folder's buffer cut to whole rounds of episodes."""
+    c = cfg.collect
+    path = run.root / "buffer"
+    capacity = int(c.rollouts) * episode_steps
+    saved = (path / "storage" / "storage_metadata.json").is_file()
+    if saved and not cfg.resume:
+        raise FileExistsError(f"{path} already holds a buffer: pass resume=true to continue this run, "
+                              "or run in a new folder")
+    if not saved:
+        if cfg.resume:
+            log.warning("resume=true but %s holds no saved buffer: starting from scratch", path)
+        return sequence_buffer(path, capacity=capacity, slice_len=int(c.slice_len)), CollectStats()
+    buffer = load_sequence_buffer(path, slice_len=int(c.slice_len))
+    if buffer._storage._storage.shape[0] != capacity:  # noqa: SLF001 - the memmap's row count
+        raise ValueError(f"{path} was made for {buffer._storage._storage.shape[0]} rows; resume with the same "
+                         f"collect.rollouts and env.world.episode_steps (now {capacity} rows)")
+    rounds = len(buffer) // (episode_steps * n_envs)
+    episodes = min(rounds * n_envs, int(c.rollouts))
+    buffer = load_sequence_buffer(path, slice_len=int(c.slice_len), length=episodes * episode_steps)
+    progress = run.checkpoints / "collect.json"
+    wall = float(json.loads(progress.read_text())["wall_seconds"]) if progress.is_file() else 0.0
+    log.info("resuming %s: %d of %d episodes already collected", run.root, episodes, int(c.rollouts))
+    return buffer, CollectStats(pairs=episodes * episode_steps, episodes=episodes,
+                                sim_seconds=episodes * episode_steps * step_s, wall_seconds=wall)
+
+
+def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], stack: ExitStack,
+                        model_path: str | Path | None = None) -> list:
+    """Batch hooks for ``cfg.recorder``: ``off`` none; ``mcap`` a :class:`tactrl.record.Recorder` writing each
+    batch to ``recordings/`` with the resolved config, params and MJCF model (closed with ``stack``)."""
     kind = cfg.recorder.kind
     if kind == "off":
         return []
-    raise ValueError(f"recorder.kind must be 'off' or 'mcap', got {kind!r}")
+    if kind != "mcap":
+        raise ValueError(f"recorder.kind must be 'off' or 'mcap', got {kind!r}")
+    from omegaconf import OmegaConf
+
+    from ..record import open_run_recorder
+
+    recorder = stack.enter_context(open_run_recorder(
+        OmegaConf.to_container(cfg.recorder, resolve=True), run.recordings,
+        config=OmegaConf.to_container(cfg, resolve=True), params=params, model_path=model_path))
+    log.info("recording to %s", recorder.path)
+    return [recorder.write]
 
 
 def _cable_plots(run: RunDir, data, grid_mm: np.ndarray, episode_steps: int, step_s: float, n_fields: int) -> None:

@@ -1,5 +1,6 @@
 """Plots people would rather look at than numbers (saved as PNG under a run's plots/)."""
 
 from ._cable import plot_cable_coverage, plot_marker_fields
+from ._page import plot_binder_displacement, plot_tuft_traces
 
-__all__ = ["plot_cable_coverage", "plot_marker_fields"]
+__all__ = ["plot_binder_displacement", "plot_cable_coverage", "plot_marker_fields", "plot_tuft_traces"]

@@ -1,0 +1,167 @@
+"""The flip-demos job behind ``recipes/flip_demos.py`` (dissertation §2.4.3, fig. 2.3): roll out the three
+demonstration families on each page size, measure what the BioTacs and the binder markers felt.
+
+Per rollout (BioTac counts at 100 Hz, fingers f, apical-tuft electrodes j in 7..10, steps t):
+
+    max_dpdc       = max_{t,f}   |P_dc[t, f] - P_dc[t-1, f]|           largest 10 ms pressure jump (counts)
+    max_delectrode = max_{t,f,j} |E_j[t, f] - E_j[t-1, f]|             largest 10 ms electrode jump (counts)
+    binder_displacement_mm = 1000 * max_t mean_k D_k[t]                  binder markers, y–z, since reset
+    final_page_angle_deg                                                 spine -> free edge, at the end
+
+``*_late`` variants take the max over t >= late_fraction * move time ("near the end of the move", where §2.4.3
+sees warping's snapping spikes), ``*_early`` over t < early_fraction * move time (aggressive yanks).
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import torch
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+from tensordict import TensorDictBase
+from tqdm.auto import tqdm
+
+from ..primitives import FAMILIES, DemoParams, Demonstration, TrajectoryPolicy, make_demonstrations
+from ..runs import RunDir
+from ..sensors import APICAL_TUFT
+
+log = logging.getLogger(__name__)
+TUFT = [j - 1 for j in APICAL_TUFT]  # 0-based electrode indices 6..9
+METRICS = ("max_dpdc", "max_delectrode", "binder_displacement_mm", "final_page_angle_deg")
+
+
+def rollout_demo(env, demo: Demonstration, max_steps: int | None = None) -> TensorDictBase:
+    """Play ``demo`` in ``env`` from a fresh reset; the rollout ``[T]`` (T = demo length at the env's rate)."""
+    step_s = float(env.world.step_s)
+    steps = int(round(float(demo.t_s[-1]) / step_s))
+    steps = min(steps, int(env.world.episode_steps)) if max_steps is None else min(steps, int(max_steps))
+    with torch.no_grad():
+        return env.rollout(steps, TrajectoryPolicy.from_demonstration(demo, lead_s=step_s),
+                           break_when_any_done=True)
+
+
+def flip_traces(rollout: TensorDictBase) -> dict[str, np.ndarray]:
+    """Reset + every step: time ``[T+1]`` (s), P_dc ``[T+1, 2]``, tuft electrodes ``[T+1, 2, 4]``, binder (mm)
+    ``[T+1]`` (mean over markers), page angle ``[T+1]`` (deg)."""
+    nxt = rollout["next"]
+
+    def cat(key):
+        return np.concatenate([rollout[key][:1].numpy(), nxt[key].numpy()], axis=0).astype(np.float64)
+
+    return {
+        "t_s": cat(("time", "sim"))[:, 0],
+        "pdc": cat(("tactile", "pdc")),
+        "tuft": cat(("tactile", "electrodes"))[:, :, TUFT],
+        "binder_mm": 1e3 * cat(("state", "binder_markers")).mean(axis=1),
+        "page_angle_deg": np.degrees(cat(("state", "page_angle"))[:, 0]),
+    }
+
+
+def flip_metrics(traces: dict[str, np.ndarray], move_s: float, late_fraction: float = 0.5,
+                 early_fraction: float = 0.3) -> dict[str, float]:
+    """The per-rollout figures of the module docstring from :func:`flip_traces`."""
+    t = traces["t_s"][1:]
+    dp = np.abs(np.diff(traces["pdc"], axis=0)).max(axis=1)  # [T]
+    de = np.abs(np.diff(traces["tuft"], axis=0)).max(axis=(1, 2))
+    late = t >= late_fraction * move_s
+    early = t < early_fraction * move_s
+
+    def mx(x, mask):
+        return float(x[mask].max()) if mask.any() else 0.0
+
+    angle = traces["page_angle_deg"]
+    return {
+        "max_dpdc": float(dp.max()),
+        "max_delectrode": float(de.max()),
+        "binder_displacement_mm": float(np.nanmax(traces["binder_mm"])),
+        "final_page_angle_deg": float(angle[-1]),
+        "max_page_angle_deg": float(np.nanmax(angle)),
+        "max_dpdc_late": mx(dp, late),
+        "max_delectrode_late": mx(de, late),
+        "max_dpdc_early": mx(dp, early),
+        "max_delectrode_early": mx(de, early),
+        "final_binder_mm": float(traces["binder_mm"][-1]),
+    }
+
+
+def run_family(env, family: str, n: int, seed: int, demo_params: DemoParams | None = None,
+               bar: Any | None = None) -> tuple[list[dict[str, float]], list[dict[str, np.ndarray]]]:
+    """``n`` rollouts of ``family`` in ``env``; per-rollout metrics and traces."""
+    demos = make_demonstrations(family, n, env.geometry, env.arm, seed=seed, params=demo_params)
+    rows, traces = [], []
+    for demo in demos:
+        tr = flip_traces(rollout_demo(env, demo))
+        rows.append(flip_metrics(tr, demo.move_s))
+        traces.append(tr)
+        if bar is not None:
+            bar.update(1)
+    return rows, traces
+
+
+def _demo_params(cfg: DictConfig | dict | None) -> DemoParams:
+    if cfg is None:
+        return DemoParams()
+    d = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
+    return DemoParams(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+
+
+def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
+    """Run the flip-demos recipe in ``run_dir``; returns (and writes) ``summary.json``."""
+    from ..viz import plot_binder_displacement, plot_tuft_traces
+
+    run = RunDir(run_dir)
+    c = cfg.flip
+    pages = list(c.pages)
+    families = list(c.families)
+    unknown = sorted(set(families) - set(FAMILIES))
+    if unknown:
+        raise ValueError(f"flip.families: unknown {unknown}; expected some of {list(FAMILIES)}")
+    n = int(c.rollouts)
+    if n < 1:
+        raise ValueError(f"flip.rollouts must be >= 1, got {n}")
+    demo_params = _demo_params(c.get("demos"))
+    logger = run.logger(cfg.logger.kind)
+    summary: dict[str, Any] = {"seed": int(cfg.seed), "rollouts": n, "pages": pages, "families": families}
+    all_traces: dict[str, dict[str, list]] = {}
+    start = time.perf_counter()
+    sim_s = 0.0
+    bar = tqdm(total=len(pages) * len(families) * n, desc="flip demos", unit="rollout", disable=not bool(c.progress))
+    step = 0
+    try:
+        for pi, page in enumerate(pages):
+            env = instantiate(cfg.env, page=page, seed=int(cfg.seed) + 1000 * pi, _convert_="object")
+            summary.setdefault("params", {})[page] = env.params_dict()
+            all_traces[page] = {}
+            try:
+                for fi, family in enumerate(families):
+                    rows, traces = run_family(env, family, n, seed=int(cfg.seed) * 7919 + 100 * pi + fi,
+                                              demo_params=demo_params, bar=bar)
+                    all_traces[page][family] = traces
+                    sim_s += sum(float(tr["t_s"][-1]) for tr in traces)
+                    for i, row in enumerate(rows):
+                        for k, v in row.items():
+                            logger.log_scalar(f"{page}/{family}/{k}", v, step=step)
+                        step += 1
+                    keys = rows[0].keys()
+                    fam = {k: float(np.mean([r[k] for r in rows])) for k in keys}
+                    fam.update({f"{k}_std": float(np.std([r[k] for r in rows])) for k in METRICS})
+                    fam["rollouts"] = len(rows)
+                    summary.setdefault(page, {})[family] = fam
+                    log.info("%s/%s: %s", page, family, {k: round(fam[k], 2) for k in METRICS})
+            finally:
+                env.close()
+    finally:
+        bar.close()
+    wall = time.perf_counter() - start
+    summary.update(wall_seconds=wall, sim_seconds=sim_s, realtime_factor=sim_s / wall if wall > 0 else float("nan"))
+    for page in pages:
+        plot_tuft_traces(all_traces[page], run.plots / f"apical_tuft_{page}.png", title=f"{page} page")
+    plot_binder_displacement(all_traces, run.plots / "binder_displacement.png")
+    run.write_summary(summary)
+    log.info("flip demos: %d rollouts (%.0f sim s) in %.1f s wall -> %s", step, sim_s, wall, run.root)
+    return summary

@@ -1,0 +1,178 @@
+"""``McapDataset``: recordings as a TorchRL offline dataset on memmap (after ``MinariExperienceReplay``)."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import warnings
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+import torch
+from tensordict import TensorDict
+from torchrl.data import SliceSampler, TensorStorage
+from torchrl.data.datasets.common import BaseDatasetExperienceReplay
+from torchrl.data.replay_buffers import ImmutableDatasetWriter, RandomSampler, Sampler
+
+from ._errors import RecordingError, RecordingLossWarning
+from ._reader import iter_episodes, recording_files
+from ._recorder import TRAJ_KEY
+
+FILE_KEY = ("recording", "file")
+EPISODE_KEY = ("recording", "episode")
+RECORDED_TRAJ_KEY = ("recording", "traj_ids")
+
+
+def _cache_root() -> Path:
+    base = os.environ.get("TACTRL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "tactrl")
+    return Path(base) / "mcap"
+
+
+class McapDataset(BaseDatasetExperienceReplay):
+    """Episodes of one recording or a folder of them, on memmap, sampled like any TorchRL buffer.
+
+    Every episode (each intact piece of a damaged one) becomes a contiguous run of transitions with
+    ``("next", ...)`` and a dataset-wide trajectory id under ``("collector","traj_ids")`` (so
+    :class:`~torchrl.data.SliceSampler` never crosses episodes); ``("recording","file")`` and
+    ``("recording","episode")`` say where it came from, and a recorded ``("collector","traj_ids")`` moves
+    to ``("recording","traj_ids")``. Files are streamed (two passes: count, then fill), never loaded whole.
+
+    Args:
+        paths: an ``.mcap`` file, a folder of them, or a list.
+        batch_size: samples per :meth:`sample` (default ``4 * slice_len``).
+        slice_len: with the default sampler, sample ``slice_len``-step windows of one episode
+            (``SliceSampler(strict_length=True)``); ``None``: uniform transitions.
+        root: folder of the memmap (default ``$TACTRL_CACHE/mcap/<fingerprint>``, reused while the
+            files and filters are unchanged); ``rebuild=True`` rebuilds it.
+        topics, start_s, end_s, strict: as in :func:`tactrl.record.iter_episodes`.
+        min_length: drop pieces shorter than this (with a warning), e.g. ``slice_len``.
+    """
+
+    def __init__(
+        self,
+        paths: str | Path | Iterable[str | Path],
+        batch_size: int | None = None,
+        *,
+        slice_len: int | None = None,
+        root: str | Path | None = None,
+        topics: Iterable[str] | None = None,
+        start_s: float | None = None,
+        end_s: float | None = None,
+        strict: bool = False,
+        min_length: int = 1,
+        rebuild: bool = False,
+        sampler: Sampler | None = None,
+        transform: Callable | None = None,
+        prefetch: int | None = None,
+        pin_memory: bool = False,
+    ) -> None:
+        self.files = recording_files(paths)
+        self.filters = {"topics": None if topics is None else sorted(topics), "start_s": start_s, "end_s": end_s,
+                        "strict": strict, "min_length": int(min_length)}
+        self.fingerprint = self._fingerprint()
+        self.root = Path(root) if root is not None else _cache_root() / self.fingerprint
+        if rebuild or not self._is_downloaded():
+            data = self._build()
+        else:
+            data = TensorDict.load_memmap(self.data_path)
+            self.episodes = json.loads(self.meta_path.read_text())["episodes"]
+        if sampler is None:
+            sampler = (SliceSampler(slice_len=int(slice_len), traj_key=TRAJ_KEY, strict_length=True)
+                       if slice_len else RandomSampler())
+        if batch_size is None and slice_len:
+            batch_size = 4 * int(slice_len)
+        super().__init__(storage=TensorStorage(data), sampler=sampler, writer=ImmutableDatasetWriter(),
+                         batch_size=batch_size, transform=transform, prefetch=prefetch, pin_memory=pin_memory)
+
+    # BaseDatasetExperienceReplay
+    @property
+    def data_path_root(self) -> Path:
+        return self.root
+
+    @property
+    def data_path(self) -> Path:
+        return self.root / "data"
+
+    @property
+    def meta_path(self) -> Path:
+        return self.root / "episodes.json"
+
+    def _is_downloaded(self) -> bool:
+        if not self.meta_path.is_file():
+            return False
+        try:
+            return json.loads(self.meta_path.read_text()).get("fingerprint") == self.fingerprint
+        except (OSError, json.JSONDecodeError):
+            return False
+
+    def _fingerprint(self) -> str:
+        h = hashlib.sha1()
+        for f in self.files:
+            st = f.stat()
+            h.update(f"{f.resolve()}|{st.st_size}|{st.st_mtime_ns}\n".encode())
+        h.update(json.dumps(self.filters, sort_keys=True).encode())
+        return h.hexdigest()[:16]
+
+    def _episodes(self, count_only: bool):
+        kw = dict(topics=self.filters["topics"], start_s=self.filters["start_s"], end_s=self.filters["end_s"],
+                  strict=self.filters["strict"], count_only=count_only)
+        for i, f in enumerate(self.files):
+            for ep in iter_episodes(f, **kw):
+                yield i, ep
+
+    def _build(self) -> TensorDict:
+        min_len = self.filters["min_length"]
+        lengths, short = [], 0
+        for _, ep in self._episodes(count_only=True):
+            if ep.length >= min_len:
+                lengths.append(ep.length)
+            else:
+                short += 1
+        if short:
+            warnings.warn(RecordingLossWarning(f"McapDataset: {short} episode piece(s) shorter than min_length="
+                                               f"{min_len} dropped"), stacklevel=3)
+        total = sum(lengths)
+        if total == 0:
+            raise RecordingError(f"no episodes of >= {min_len} steps in {[str(f) for f in self.files]}",
+                                 path=self.files[0])
+        if self.root.exists():
+            shutil.rmtree(self.root)
+        self.root.mkdir(parents=True)
+        data = None
+        idx = 0
+        self.episodes = []
+        with warnings.catch_warnings():  # the counting pass already warned about every loss
+            warnings.simplefilter("ignore", RecordingLossWarning)
+            for traj, (fi, ep) in enumerate(e for e in self._episodes(count_only=False) if e[1].length >= min_len):
+                td = ep.td
+                n = ep.length
+                if TRAJ_KEY in td.keys(include_nested=True):
+                    td.set(RECORDED_TRAJ_KEY, td.get(TRAJ_KEY))
+                    td.del_(TRAJ_KEY)
+                td.set(TRAJ_KEY, torch.full((n,), traj, dtype=torch.int64))
+                td.set(FILE_KEY, torch.full((n,), fi, dtype=torch.int64))
+                td.set(EPISODE_KEY, torch.full((n,), ep.episode, dtype=torch.int64))
+                if data is None:
+                    data = td[:1].expand(total).memmap_like(self.data_path)
+                    keys = set(data.keys(include_nested=True, leaves_only=True))
+                got = set(td.keys(include_nested=True, leaves_only=True))
+                if got != keys:
+                    raise RecordingError(f"episode {ep.episode} has keys {sorted(map(str, got ^ keys))} that the "
+                                         "first episode does not share (or lacks them); use topics=... to pick "
+                                         "common channels", path=ep.path)
+                data[idx:idx + n] = td
+                idx += n
+                self.episodes.append({"file": str(ep.path), "episode": ep.episode, "piece": ep.piece,
+                                      "start": idx - n, "length": n, "complete": ep.complete})
+        if idx != total:
+            raise RecordingError(f"the recordings changed while being read ({idx} != {total} steps)",
+                                 path=self.files[0])
+        self.meta_path.write_text(json.dumps({"fingerprint": self.fingerprint, "files": [str(f) for f in self.files],
+                                              "filters": self.filters, "episodes": self.episodes}, indent=1))
+        return data
+
+    def __repr__(self) -> str:
+        return (f"McapDataset({len(self.files)} file(s), {len(self.episodes)} episodes, {len(self)} transitions, "
+                f"root={str(self.root)!r})")

@@ -1,0 +1,75 @@
+"""The ``RecordingError`` family: every failure names the file, the channel (topic) and the byte offset."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+
+class RecordingError(ValueError):
+    """A recording that cannot be written or read as asked.
+
+    Attributes:
+        path: the MCAP file.
+        channel: topic of the channel concerned, or ``None``.
+        offset: byte offset in the file of the record concerned (``None`` where it does not apply).
+    """
+
+    def __init__(self, message: str, *, path: str | Path | None = None, channel: str | None = None,
+                 offset: int | None = None) -> None:
+        self.path = None if path is None else Path(path)
+        self.channel = channel
+        self.offset = offset
+        self.detail = message
+        where = [str(self.path)] if self.path is not None else []
+        if channel is not None:
+            where.append(f"channel {channel}")
+        if offset is not None:
+            where.append(f"byte {offset}")
+        super().__init__(f"{', '.join(where)}: {message}" if where else message)
+
+    def __reduce__(self):  # keep the context through pickling (multiprocessing, joblib)
+        return (_rebuild, (type(self), self.detail, self.path, self.channel, self.offset))
+
+
+def _rebuild(cls, message, path, channel, offset):
+    return cls(message, path=path, channel=channel, offset=offset)
+
+
+class TruncatedRecordingError(RecordingError):
+    """The file ends before any readable data (or mid-record, under ``strict``)."""
+
+
+class CorruptChunkError(RecordingError):
+    """A chunk whose CRC does not match or whose compressed data cannot be decompressed."""
+
+
+class UnknownSchemaError(RecordingError):
+    """A channel whose schema is not one tactrl wrote (so its messages cannot become tensors)."""
+
+
+class MissingChannelError(RecordingError):
+    """A requested topic that the recording does not have."""
+
+
+class ShapeMismatchError(RecordingError):
+    """A message (or a written tensor) whose shape or size does not match its channel's schema."""
+
+
+class RecorderClosedError(RecordingError):
+    """``write`` on a recorder that was closed (for instance by SIGTERM)."""
+
+
+class RecordingLossWarning(UserWarning):
+    """Data was lost (truncation, a bad chunk, an episode cut short); the readable part was returned."""
+
+
+__all__ = [
+    "CorruptChunkError",
+    "MissingChannelError",
+    "RecorderClosedError",
+    "RecordingError",
+    "RecordingLossWarning",
+    "ShapeMismatchError",
+    "TruncatedRecordingError",
+    "UnknownSchemaError",
+]

@@ -1,0 +1,37 @@
+"""recipes/flip_demos.py as a user runs it, with a tiny override: run folder, summary figures, plots, errors."""
+
+from __future__ import annotations
+
+import json
+
+TINY = ("flip.rollouts=1", "flip.pages=[small]", "flip.progress=false", "flip.demos.hold_s=0.3")
+
+
+def test_flip_demos_writes_summary_plots_and_metrics(recipe, tmp_path):
+    out = tmp_path / "run"
+    proc = recipe("flip_demos", "seed=2", *TINY, f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["seed"] == 2 and summary["rollouts"] == 1
+    for family in ("semi_circular", "warping", "aggressive"):
+        fam = summary["small"][family]
+        for key in ("max_dpdc", "max_delectrode", "binder_displacement_mm", "final_page_angle_deg"):
+            assert isinstance(fam[key], float), (family, key)
+        assert fam["rollouts"] == 1
+    assert summary["small"]["semi_circular"]["final_page_angle_deg"] > 150.0
+    assert (out / "plots" / "apical_tuft_small.png").stat().st_size > 20_000
+    assert (out / "plots" / "binder_displacement.png").stat().st_size > 10_000
+    assert list((out / "metrics").rglob("*.csv")), "metrics/ holds the TorchRL CSV logger's scalars"
+    assert (out / ".hydra" / "config.yaml").exists()
+
+
+def test_when_a_family_is_misspelt_expect_an_error_naming_it(recipe, tmp_path):
+    proc = recipe("flip_demos", *TINY, "flip.families=[semi_circle]", f"hydra.run.dir={tmp_path / 'bad'}")
+    assert proc.returncode != 0
+    assert "semi_circle" in proc.stderr
+
+
+def test_when_a_key_is_misspelt_expect_hydra_to_name_it(recipe, tmp_path):
+    proc = recipe("flip_demos", *TINY, "flip.rollout=3", f"hydra.run.dir={tmp_path / 'bad'}")
+    assert proc.returncode != 0
+    assert "rollout" in proc.stderr

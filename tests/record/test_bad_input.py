@@ -1,0 +1,195 @@
+"""Damaged or foreign recordings: a RecordingError naming file, channel and offset, or the intact data
+plus a RecordingLossWarning saying what was lost; never a silent drop."""
+
+from __future__ import annotations
+
+import warnings
+
+import pytest
+import torch
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+from tactrl.record import (
+    CorruptChunkError, MissingChannelError, RecorderClosedError, Recorder, RecordingError, RecordingLossWarning,
+    ShapeMismatchError, TruncatedRecordingError, UnknownSchemaError, iter_episodes,
+)
+from tactrl.record._reader import _summary
+from tactrl.record._schema import step_prefix, tensor_head
+
+from .conftest import assert_bit_exact, make_episodes
+
+
+@pytest.fixture
+def recording(tmp_path):
+    data = make_episodes(4, 30, seed=7)
+    path = tmp_path / "r.mcap"
+    with Recorder(path, chunk_size=2048, compression="none") as rec:
+        rec.write(data)
+    return path, data
+
+
+def _read(path, **kw):
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        eps = list(iter_episodes(path, **kw))
+    return eps, [str(w.message) for w in caught if issubclass(w.category, RecordingLossWarning)]
+
+
+def test_when_file_is_truncated_mid_chunk_expect_earlier_episodes_and_a_loss_warning(recording, tmp_path):
+    path, data = recording
+    raw = path.read_bytes()
+    summary = _summary(path)
+    cut_at = summary.chunk_indexes[len(summary.chunk_indexes) // 2].chunk_start_offset + 100
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(raw[:cut_at])
+    eps, lost = _read(cut)
+    assert eps, "the data before the cut is returned"
+    for e in eps:
+        if e.complete:
+            assert_bit_exact(e.td, data[e.episode])
+        else:  # the episode the cut went through: an exact prefix
+            assert_bit_exact(e.td, data[e.episode, :e.length])
+    assert any(str(cut) in m and "not finished" in m and str(len(raw[:cut_at])) in m for m in lost), lost
+    assert any("no end marker" in m for m in lost)
+    with pytest.raises(TruncatedRecordingError) as err:
+        list(iter_episodes(cut, strict=True))
+    assert err.value.path == cut and err.value.offset is not None and err.value.offset < cut_at
+
+
+def test_when_file_ends_before_the_header_expect_truncated_recording_error(recording, tmp_path):
+    stub = tmp_path / "stub.mcap"
+    stub.write_bytes(recording[0].read_bytes()[:5])
+    with pytest.raises(TruncatedRecordingError) as err:
+        list(iter_episodes(stub))
+    assert err.value.path == stub and "before the MCAP header" in str(err.value)
+
+
+def test_when_file_is_not_mcap_expect_recording_error_naming_it(tmp_path):
+    bad = tmp_path / "notes.mcap"
+    bad.write_text("definitely not an mcap file")
+    with pytest.raises(RecordingError, match="not an MCAP file") as err:
+        list(iter_episodes(bad))
+    assert err.value.offset == 0
+
+
+def test_when_a_chunk_has_a_bad_crc_expect_it_skipped_with_a_warning_and_the_rest_read(recording, tmp_path):
+    path, data = recording
+    summary = _summary(path)
+    victim = summary.chunk_indexes[3]
+    raw = bytearray(path.read_bytes())
+    raw[victim.chunk_start_offset + victim.chunk_length - 50] ^= 0xFF  # a byte inside its (uncompressed) data
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(raw))
+    eps, lost = _read(bad)
+    assert any(f"chunk at byte {victim.chunk_start_offset}" in m and "crc" in m.lower() for m in lost), lost
+    hit = {e.episode for e in eps if not e.complete}
+    assert hit, "the episode with the bad chunk is reported incomplete"
+    assert any("lost" in m and "episode" in m for m in lost)
+    for e in eps:  # every piece returned is intact data of its episode
+        ref = data[e.episode]
+        start = int(round(float(e.td["time", "sim"][0, 0]) / 0.2))
+        assert_bit_exact(e.td, ref[start:start + e.length])
+    assert {e.episode for e in eps if e.complete} >= set(range(4)) - hit  # later chunks still read
+    with pytest.raises(CorruptChunkError) as err:
+        list(iter_episodes(bad, strict=True))
+    assert err.value.offset == victim.chunk_start_offset and err.value.path == bad
+
+
+def _copy_with(path, out, extra):
+    """Rewrite ``path`` with mcap's writer, calling ``extra(writer, channel_ids)`` before the messages."""
+    with open(path, "rb") as f:
+        r = make_reader(f)
+        s = r.get_summary()
+        msgs = list(r.iter_messages(log_time_order=False))
+    with open(out, "wb") as fh:
+        w = Writer(fh, compression=CompressionType.NONE)
+        w.start()
+        sid = {k: w.register_schema(v.name, v.encoding, v.data) for k, v in s.schemas.items()}
+        cid = {k: w.register_channel(v.topic, v.message_encoding, sid[v.schema_id], v.metadata)
+               for k, v in s.channels.items()}
+        hook = extra(w, cid)
+        for _, ch, m in msgs:
+            data = hook(ch, m) if hook else m.data
+            w.add_message(cid[ch.id], m.log_time, data, m.log_time)
+        w.finish()
+
+
+def test_when_a_channel_has_an_unknown_schema_expect_a_warning_or_an_error_if_asked_for(recording, tmp_path):
+    path, data = recording
+    out = tmp_path / "foreign.mcap"
+
+    def add_foreign(w, cid):
+        sch = w.register_schema("acme.Thing", "jsonschema", b'{"type": "object"}')
+        ch = w.register_channel("/acme/thing", "json", sch)
+        w.add_message(ch, 1, b'{"x": 1}', 1)
+
+    _copy_with(path, out, add_foreign)
+    eps, lost = _read(out)
+    assert len(eps) == 4 and all(e.complete for e in eps)  # the tactrl channels are all there
+    assert any("/acme/thing" in m and "acme.Thing" in m for m in lost), lost  # ... and the skip is said
+    with pytest.raises(UnknownSchemaError) as err:
+        list(iter_episodes(out, topics=["/acme/thing"]))
+    assert err.value.channel == "/acme/thing" and err.value.path == out
+    with pytest.raises(UnknownSchemaError):
+        list(iter_episodes(out, strict=True))
+
+
+def test_when_a_requested_channel_is_missing_expect_missing_channel_error(recording):
+    path, _ = recording
+    with pytest.raises(MissingChannelError) as err:
+        list(iter_episodes(path, topics=["/observation", "/tactile/pac"]))
+    assert err.value.channel == "/tactile/pac" and "/observation" in str(err.value)
+
+
+def test_when_a_message_shape_mismatches_its_schema_expect_shape_mismatch_error(recording, tmp_path):
+    path, _ = recording
+    out = tmp_path / "shape.mcap"
+
+    def corrupt(w, cid):
+        def hook(ch, m):
+            if ch.topic == "/observation":  # declared [6] float32: write [5]
+                return step_prefix(0, 3) + tensor_head((5,), 20) + bytes(20)
+            return m.data
+        return hook
+
+    _copy_with(path, out, corrupt)
+    with pytest.raises(ShapeMismatchError) as err:
+        list(iter_episodes(out))
+    assert err.value.channel == "/observation" and err.value.offset is not None and "[5]" in str(err.value)
+
+
+def test_when_a_key_changes_shape_between_writes_expect_shape_mismatch_error(tmp_path):
+    data = make_episodes(1, 4)
+    with Recorder(tmp_path / "r.mcap") as rec:
+        rec.write(data)
+        wrong = data.clone()
+        wrong.set("observation", torch.zeros(1, 4, 7))
+        wrong.set(("next", "observation"), torch.zeros(1, 4, 7))
+        with pytest.raises(ShapeMismatchError) as err:
+            rec.write(wrong)
+    assert err.value.channel == "/observation" and "[7]" in str(err.value) and "[6]" in str(err.value)
+    eps, lost = _read(tmp_path / "r.mcap")
+    assert len(eps) == 1 and not lost  # what was written before is intact
+
+
+def test_when_writing_after_close_expect_recorder_closed_error(tmp_path):
+    rec = Recorder(tmp_path / "r.mcap")
+    rec.close()
+    with pytest.raises(RecorderClosedError) as err:
+        rec.write(make_episodes(1, 2))
+    assert err.value.path == tmp_path / "r.mcap"
+
+
+def test_when_time_key_is_missing_expect_wall_clock_log_times(tmp_path):
+    data = make_episodes(1, 3).exclude("time", ("next", "time"))
+    import time
+
+    t0 = time.time_ns()
+    with Recorder(tmp_path / "r.mcap") as rec:
+        rec.write(data)
+    with open(tmp_path / "r.mcap", "rb") as f:
+        times = [m.log_time for _, _, m in make_reader(f).iter_messages()]
+    assert all(t0 <= t <= time.time_ns() for t in times)
+    (e,) = list(iter_episodes(tmp_path / "r.mcap"))
+    assert_bit_exact(e.td, data[0])
