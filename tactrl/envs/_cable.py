@@ -22,7 +22,7 @@ from torchrl.envs import EnvBase
 
 from ..sensors import GelSightModel, GelSightParams, coulomb_slip
 from ._seeding import EpisodeSeeder
-from ._mujoco import InstabilityMonitor, OffscreenRenderer, load_model, name2id
+from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, load_model, name2id
 from ._validation import check_action, coerce_params
 from ._workspace import PolarWorkspace
 
@@ -104,7 +104,7 @@ class _GelState:
     centre_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))
 
 
-class CableEnv(EnvBase):
+class CableEnv(MjEnvCommon, EnvBase):
     """Planar elastic-cable manipulation from GelSight touch (dissertation §3.4.1–3.4.2).
 
     One env step is ``1/control_hz`` s of physics (0.2 s by default). Keys (unbatched shapes):
@@ -191,14 +191,6 @@ class CableEnv(EnvBase):
         # grasp point = where the rig's cable attachment sits with an undeflected gel
         self._grasp_offset = np.array(m.site_pos[self._rig_site][:2], dtype=np.float64)
         self._spring0 = m.qpos_spring.copy()
-
-    @property
-    def mj_model(self) -> mujoco.MjModel:
-        return self._model
-
-    @property
-    def mj_data(self) -> mujoco.MjData:
-        return self._data
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
@@ -381,16 +373,7 @@ class CableEnv(EnvBase):
         }
         if self.from_pixels:
             out["pixels"] = torch.from_numpy(self.render())
-        if not reset:
-            truncated = torch.tensor([bool(unstable[0]) or self._steps >= int(self.world.episode_steps)])
-            out["reward"] = torch.zeros(1, dtype=torch.float32)
-            out["terminated"] = torch.zeros(1, dtype=torch.bool)
-            out["truncated"] = truncated
-            out["done"] = truncated.clone()
-        else:
-            out["done"] = torch.zeros(1, dtype=torch.bool)
-            out["terminated"] = torch.zeros(1, dtype=torch.bool)
-            out["truncated"] = torch.zeros(1, dtype=torch.bool)
+        self._episode_flags(out, reset, bool(unstable[0]) or self._steps >= int(self.world.episode_steps))
         return TensorDict(out, batch_size=[], device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -415,15 +398,6 @@ class CableEnv(EnvBase):
             log.warning("CableEnv: truncating episode at step %d: MuJoCo instability (%s)", self._steps, reason)
         flag = lambda b: np.array([bool(b)])  # noqa: E731
         return self._observation(applied, flag(projected), flag(clipped), flag(slipped), flag(reason is not None))
-
-    # ------------------------------------------------------------------ rendering
-    def render(self) -> np.ndarray:
-        """RGB frame ``[H, W, 3]`` uint8 from the ``camera`` of the scene (offscreen)."""
-        return self._renderer.render(self._data)
-
-    def close(self, *, raise_if_closed: bool = True) -> None:
-        self._renderer.close()
-        super().close(raise_if_closed=raise_if_closed)
 
     def params_dict(self) -> dict[str, Any]:
         """World and sensor parameters, for recordings and summaries."""

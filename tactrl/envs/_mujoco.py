@@ -98,3 +98,43 @@ def name2id(model: mujoco.MjModel, kind: mujoco.mjtObj, name: str) -> int:
     if idx < 0:
         raise KeyError(f"MuJoCo model has no {kind.name.removeprefix('mjOBJ_').lower()} named {name!r}")
     return int(idx)
+
+
+class MjEnvCommon:
+    """What tactrl's MuJoCo envs share: model/data access, offscreen frames, closing, episode flags.
+
+    Expects ``self._model``, ``self._data`` and ``self._renderer`` (an :class:`OffscreenRenderer`); mix in
+    before ``EnvBase``.
+    """
+
+    _model: mujoco.MjModel
+    _data: mujoco.MjData
+    _renderer: OffscreenRenderer
+
+    @property
+    def mj_model(self) -> mujoco.MjModel:
+        return self._model
+
+    @property
+    def mj_data(self) -> mujoco.MjData:
+        return self._data
+
+    def render(self) -> np.ndarray:
+        """RGB frame ``[H, W, 3]`` uint8 from the scene's configured camera (offscreen)."""
+        return self._renderer.render(self._data)
+
+    def close(self, *, raise_if_closed: bool = True) -> None:
+        self._renderer.close()
+        super().close(raise_if_closed=raise_if_closed)  # type: ignore[misc]
+
+    @staticmethod
+    def _episode_flags(out: dict, reset: bool, truncated: bool) -> dict:
+        """Add ``reward`` (zero: the worlds define no task reward), ``terminated``, ``truncated``, ``done``."""
+        import torch
+
+        if not reset:
+            out["reward"] = torch.zeros(1, dtype=torch.float32)
+        out["terminated"] = torch.zeros(1, dtype=torch.bool)
+        out["truncated"] = torch.tensor([bool(truncated) and not reset])
+        out["done"] = out["truncated"].clone()
+        return out

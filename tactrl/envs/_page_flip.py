@@ -22,7 +22,7 @@ from torchrl.envs import EnvBase
 
 from ..primitives import FlipGeometry, PlanarArm
 from ..sensors import BioTacModel, BioTacParams, FingertipContacts
-from ._mujoco import InstabilityMonitor, OffscreenRenderer, load_model, name2id
+from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, load_model, name2id
 from ._seeding import EpisodeSeeder
 from ._page_world import PageWorldParams, page_flip_mjcf, page_flip_scene
 from ._validation import check_action, coerce_params
@@ -40,7 +40,7 @@ def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
     return idx
 
 
-class PageFlipEnv(EnvBase):
+class PageFlipEnv(MjEnvCommon, EnvBase):
     """Flip a notebook page with a 3-joint planar arm and a BioTac pinch (dissertation §2.4.3, §2.5.1).
 
     One env step is ``1/control_hz`` s (10 ms, the BioTac rate) of physics at ``timestep_s``; within it the joint
@@ -162,14 +162,6 @@ class PageFlipEnv(EnvBase):
         self._binder_qadr = int(m.jnt_qposadr[name2id(m, J, "binder")])
         w = self.world
         self._finger_close = w.finger_clearance_m - w.strip_collision_thickness_m / 2 + w.pinch_depth_m
-
-    @property
-    def mj_model(self) -> mujoco.MjModel:
-        return self._model
-
-    @property
-    def mj_data(self) -> mujoco.MjData:
-        return self._data
 
     @property
     def joint_limits(self) -> np.ndarray:
@@ -367,24 +359,8 @@ class PageFlipEnv(EnvBase):
         }
         if self.from_pixels:
             out["pixels"] = torch.from_numpy(self.render())
-        if reset:
-            truncated = torch.zeros(1, dtype=torch.bool)
-        else:
-            truncated = torch.tensor([bool(unstable[0]) or self._steps >= int(self.world.episode_steps)])
-            out["reward"] = torch.zeros(1, dtype=f32)
-        out["terminated"] = torch.zeros(1, dtype=torch.bool)
-        out["truncated"] = truncated
-        out["done"] = truncated.clone()
+        self._episode_flags(out, reset, bool(unstable[0]) or self._steps >= int(self.world.episode_steps))
         return TensorDict(out, batch_size=[], device=self.device)
-
-    # ------------------------------------------------------------------ rendering
-    def render(self) -> np.ndarray:
-        """RGB frame ``[H, W, 3]`` uint8 from the scene's ``camera`` (offscreen)."""
-        return self._renderer.render(self._data)
-
-    def close(self, *, raise_if_closed: bool = True) -> None:
-        self._renderer.close()
-        super().close(raise_if_closed=raise_if_closed)
 
     def params_dict(self) -> dict[str, Any]:
         """World and sensor parameters, for recordings and summaries."""

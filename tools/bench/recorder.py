@@ -2,8 +2,8 @@
 
     python tools/bench/recorder.py [--episodes 4] [--steps 450] [--repeats 3]
 
-(a) ``Recorder.write`` of Collector batches from the cable world (and of a synthetic BioTac-like
-    stream with 2200 Hz P_ac sub-samples), payload MB/s (encoded message bytes per wall second, file
+(a) ``Recorder.write`` of Collector batches from the cable world (all keys, and the marker field alone),
+    and of a synthetic BioTac-like stream with 2200 Hz P_ac sub-samples, payload MB/s (encoded message bytes per wall second, file
     closed), against ``mcap.writer.Writer`` adding the very messages the Recorder produced (read back
     from its file), with the same chunk size and compression, in the same run;
 (b) ``collect_episodes`` steps/s with the recorder hook on vs off (same seed; best of ``--repeats``,
@@ -108,7 +108,12 @@ def main() -> None:
     torch.set_num_threads(1)
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
-        datasets = [("cable", cable_batch(a.episodes, a.steps), None), ("biotac_synthetic", *biotac_batch(a.episodes, a.steps * 20))]
+        cable = cable_batch(a.episodes, a.steps)
+        # the marker field alone: 1 kB messages, where payload bytes rather than mcap's per-message cost dominate
+        fields = [("tactile", "markers"), ("time", "sim"), ("done",)]
+        markers = cable.select(*fields, *(("next", *k) for k in fields))
+        datasets = [("cable", cable, None), ("cable_markers_only", markers, None),
+                    ("biotac_synthetic", *biotac_batch(a.episodes, a.steps * 20))]
         for name, td, mr in datasets:
             best_rec, best_raw = float("inf"), float("inf")
             for _ in range(a.repeats):
