@@ -136,6 +136,7 @@ class FlipDemosRecipeConfig:
 
     seed: int = 0
     env: Any = MISSING
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
     flip: FlipDemosConfig = field(default_factory=FlipDemosConfig)
 

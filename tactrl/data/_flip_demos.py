@@ -90,12 +90,18 @@ def flip_metrics(traces: dict[str, np.ndarray], move_s: float, late_fraction: fl
 
 
 def run_family(env, family: str, n: int, seed: int, demo_params: DemoParams | None = None,
-               bar: Any | None = None) -> tuple[list[dict[str, float]], list[dict[str, np.ndarray]]]:
-    """``n`` rollouts of ``family`` in ``env``; per-rollout metrics and traces."""
+               bar: Any | None = None, recorder: Any | None = None
+               ) -> tuple[list[dict[str, float]], list[dict[str, np.ndarray]]]:
+    """``n`` rollouts of ``family`` in ``env``; per-rollout metrics and traces (each rollout an episode of
+    ``recorder``, a :class:`tactrl.record.Recorder`, when given)."""
     demos = make_demonstrations(family, n, env.geometry, env.arm, seed=seed, params=demo_params)
     rows, traces = [], []
     for demo in demos:
-        tr = flip_traces(rollout_demo(env, demo))
+        rollout = rollout_demo(env, demo)
+        if recorder is not None:
+            recorder.write(rollout)
+            recorder.end_episode()
+        tr = flip_traces(rollout)
         rows.append(flip_metrics(tr, demo.move_s))
         traces.append(tr)
         if bar is not None:
@@ -137,10 +143,12 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
             env = instantiate(cfg.env, page=page, seed=int(cfg.seed) + 1000 * pi, _convert_="object")
             summary.setdefault("params", {})[page] = env.params_dict()
             all_traces[page] = {}
+            recorder = None
             try:
+                recorder = _page_recorder(cfg, run, env, page)
                 for fi, family in enumerate(families):
                     rows, traces = run_family(env, family, n, seed=int(cfg.seed) * 7919 + 100 * pi + fi,
-                                              demo_params=demo_params, bar=bar)
+                                              demo_params=demo_params, bar=bar, recorder=recorder)
                     all_traces[page][family] = traces
                     sim_s += sum(float(tr["t_s"][-1]) for tr in traces)
                     for i, row in enumerate(rows):
@@ -154,6 +162,9 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                     summary.setdefault(page, {})[family] = fam
                     log.info("%s/%s: %s", page, family, {k: round(fam[k], 2) for k in METRICS})
             finally:
+                if recorder is not None:
+                    summary.setdefault("recordings", {})[page] = str(recorder.path)
+                    recorder.close()
                 env.close()
     finally:
         bar.close()
@@ -165,3 +176,19 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     run.write_summary(summary)
     log.info("flip demos: %d rollouts (%.0f sim s) in %.1f s wall -> %s", step, sim_s, wall, run.root)
     return summary
+
+
+def _page_recorder(cfg: DictConfig, run: RunDir, env, page: str):
+    """``recordings/<stem>_<page>.mcap`` for ``recorder.kind == "mcap"``, else None."""
+    rc = cfg.get("recorder")
+    if rc is None or rc.kind == "off":
+        return None
+    if rc.kind != "mcap":
+        raise ValueError(f"recorder.kind must be 'off' or 'mcap', got {rc.kind!r}")
+    from ..record import open_run_recorder
+
+    options = OmegaConf.to_container(rc, resolve=True)
+    stem = Path(str(options.get("file") or "flip_demos.mcap"))
+    options["file"] = f"{stem.stem}_{page}{stem.suffix or '.mcap'}"
+    return open_run_recorder(options, run.recordings, config=OmegaConf.to_container(cfg, resolve=True),
+                             params=env.params_dict(), attachments=env.mjcf_attachments())

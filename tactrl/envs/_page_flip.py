@@ -362,6 +362,16 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         self._episode_flags(out, reset, bool(unstable[0]) or self._steps >= int(self.world.episode_steps))
         return TensorDict(out, batch_size=[], device=self.device)
 
+    def mjcf_attachments(self) -> list[tuple[str, bytes, str]]:
+        """The MJCF this env runs (generated from its parameters, or its ``model_path`` scene) as
+        ``(name, bytes, media type)`` triples, for recordings."""
+        w = self.world
+        if w.model_path:
+            path = Path(w.model_path)
+            return [(f"mjcf/{path.name}", path.read_bytes(), "application/xml")]
+        return [("mjcf/scene.xml", page_flip_scene("page_flip.xml").encode(), "application/xml"),
+                ("mjcf/page_flip.xml", page_flip_mjcf(w).encode(), "application/xml")]
+
     def params_dict(self) -> dict[str, Any]:
         """World and sensor parameters, for recordings and summaries."""
         return {"world": asdict(self.world), "biotac": asdict(self.biotac_params),

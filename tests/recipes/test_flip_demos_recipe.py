@@ -35,3 +35,21 @@ def test_when_a_key_is_misspelt_expect_hydra_to_name_it(recipe, tmp_path):
     proc = recipe("flip_demos", *TINY, "flip.rollout=3", f"hydra.run.dir={tmp_path / 'bad'}")
     assert proc.returncode != 0
     assert "rollout" in proc.stderr
+
+
+def test_flip_demos_records_each_rollout_with_pac_at_its_own_rate(recipe, tmp_path):
+    import torch
+
+    from tactrl.record import iter_episodes
+
+    out = tmp_path / "run"
+    proc = recipe("flip_demos", *TINY, "flip.families=[semi_circular,warping]", f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    path = out / "recordings" / "flip_demos_small.mcap"
+    episodes = list(iter_episodes(path))
+    assert len(episodes) == 2 and all(e.complete for e in episodes)
+    td = episodes[0].td
+    assert td["tactile", "pac"].shape[1:] == (2, 22)  # sub-step samples reassembled per 10 ms step
+    assert torch.isfinite(td["tactile", "pdc"]).all()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["recordings"]["small"] == str(path)
