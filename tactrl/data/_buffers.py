@@ -56,7 +56,10 @@ def load_sequence_buffer(
     try:
         saved = int(json.loads(meta.read_text())["len"])
     except (ValueError, KeyError) as err:
-        raise ValueError(f"{meta}: unreadable buffer metadata ({err}); the buffer was not saved completely") from err
+        if length is None:
+            raise ValueError(f"{meta}: unreadable buffer metadata ({err}); the buffer was not saved completely "
+                             "(pass length= from a checkpoint to reopen its first rows)") from err
+        saved = int(length)  # torchrl writes this file in place: a kill mid-write leaves it cut short
     data = TensorDict.load_memmap(path / "storage")
     n = saved if length is None else int(length)
     if not 0 <= n <= min(saved, data.shape[0]):

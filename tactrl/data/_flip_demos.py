@@ -140,12 +140,13 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     step = 0
     try:
         for pi, page in enumerate(pages):
-            env = instantiate(cfg.env, page=page, seed=int(cfg.seed) + 1000 * pi, _convert_="object")
+            env_seed = int(cfg.seed) + 1000 * pi
+            env = instantiate(cfg.env, page=page, seed=env_seed, _convert_="object")
             summary.setdefault("params", {})[page] = env.params_dict()
             all_traces[page] = {}
             recorder = None
             try:
-                recorder = _page_recorder(cfg, run, env, page)
+                recorder = _page_recorder(cfg, run, env, page, env_seed)
                 for fi, family in enumerate(families):
                     rows, traces = run_family(env, family, n, seed=int(cfg.seed) * 7919 + 100 * pi + fi,
                                               demo_params=demo_params, bar=bar, recorder=recorder)
@@ -178,8 +179,9 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     return summary
 
 
-def _page_recorder(cfg: DictConfig, run: RunDir, env, page: str):
-    """``recordings/<stem>_<page>.mcap`` for ``recorder.kind == "mcap"``, else None."""
+def _page_recorder(cfg: DictConfig, run: RunDir, env, page: str, env_seed: int):
+    """``recordings/<stem>_<page>.mcap`` for ``recorder.kind == "mcap"``, else None. The embedded config
+    names the env exactly as built here (page, seed), so a replay rebuilds the same world and sensors."""
     rc = cfg.get("recorder")
     if rc is None or rc.kind == "off":
         return None
@@ -190,5 +192,7 @@ def _page_recorder(cfg: DictConfig, run: RunDir, env, page: str):
     options = OmegaConf.to_container(rc, resolve=True)
     stem = Path(str(options.get("file") or "flip_demos.mcap"))
     options["file"] = f"{stem.stem}_{page}{stem.suffix or '.mcap'}"
-    return open_run_recorder(options, run.recordings, config=OmegaConf.to_container(cfg, resolve=True),
-                             params=env.params_dict(), attachments=env.mjcf_attachments())
+    config = OmegaConf.to_container(cfg, resolve=True)
+    config["env"].update(page=page, seed=env_seed)
+    return open_run_recorder(options, run.recordings, config=config, params=env.params_dict(),
+                             attachments=env.mjcf_attachments())

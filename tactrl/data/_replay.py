@@ -84,8 +84,10 @@ def rerun_recordings(files: list[Path], max_episodes: int | None) -> dict[str, A
         if meta.config is None or "env" not in meta.config:
             raise ValueError(f"{f}: the recording has no embedded config with an env to rebuild")
         env = instantiate(OmegaConf.create(meta.config["env"]), _convert_="object")
-        if EPISODE_SEED_KEY not in _observation_keys(env) and meta.config.get("seed") is not None:
-            env.set_seed(int(meta.config["seed"]))  # no per-episode seeds: replay in recorded order
+        if meta.config["env"].get("seed") is None and meta.config.get("seed") is not None:
+            # the run seeded its env with the recipe's seed: that also fixes per-unit sensor draws
+            # (e.g. BioTac electrode baselines); per-episode seeds, where recorded, then pick each episode
+            env.set_seed(int(meta.config["seed"]))
         try:
             for ep in iter_episodes(f):
                 if max_episodes is not None and n_eps >= max_episodes:

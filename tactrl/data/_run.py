@@ -54,7 +54,9 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                                                              "wall_seconds": stats.wall_seconds})
 
     with ExitStack() as stack:
-        hooks = open_recorder_hooks(cfg, run, params, stack, model_path=getattr(probe, "model_path", None))
+        earlier = buffer[: done.pairs].reshape(done.episodes, episode_steps) if done.episodes else None
+        hooks = open_recorder_hooks(cfg, run, params, stack, model_path=getattr(probe, "model_path", None),
+                                    earlier=earlier)
         stats = collect_episodes(make_env, policy, episodes=int(c.rollouts), episode_steps=episode_steps,
                                  step_s=step_s, buffer=buffer, logger=logger, hooks=hooks,
                                  progress=bool(c.progress), seed=int(cfg.seed), done=done, on_batch=checkpoint)
@@ -104,24 +106,31 @@ def _open_buffer(run: RunDir, cfg: DictConfig, episode_steps: int, step_s: float
         if cfg.resume:
             log.warning("resume=true but %s holds no saved buffer: starting from scratch", path)
         return sequence_buffer(path, capacity=capacity, slice_len=int(c.slice_len)), CollectStats()
-    buffer = load_sequence_buffer(path, slice_len=int(c.slice_len))
+    # the checkpoint (written atomically after the buffer) is the truth; the buffer may be one batch ahead
+    progress = run.checkpoints / "collect.json"
+    ckpt = json.loads(progress.read_text()) if progress.is_file() else None
+    buffer = load_sequence_buffer(path, slice_len=int(c.slice_len), length=None if ckpt is None else ckpt["pairs"])
     if buffer._storage._storage.shape[0] != capacity:  # noqa: SLF001 - the memmap's row count
         raise ValueError(f"{path} was made for {buffer._storage._storage.shape[0]} rows; resume with the same "
                          f"collect.rollouts and env.world.episode_steps (now {capacity} rows)")
     rounds = len(buffer) // (episode_steps * n_envs)
     episodes = min(rounds * n_envs, int(c.rollouts))
     buffer = load_sequence_buffer(path, slice_len=int(c.slice_len), length=episodes * episode_steps)
-    progress = run.checkpoints / "collect.json"
-    wall = float(json.loads(progress.read_text())["wall_seconds"]) if progress.is_file() else 0.0
+    wall = float(ckpt["wall_seconds"]) if ckpt is not None else 0.0
     log.info("resuming %s: %d of %d episodes already collected", run.root, episodes, int(c.rollouts))
     return buffer, CollectStats(pairs=episodes * episode_steps, episodes=episodes,
                                 sim_seconds=episodes * episode_steps * step_s, wall_seconds=wall)
 
 
 def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], stack: ExitStack,
-                        model_path: str | Path | None = None) -> list:
+                        model_path: str | Path | None = None, earlier: Any | None = None) -> list:
     """Batch hooks for ``cfg.recorder``: ``off`` none; ``mcap`` a :class:`tactrl.record.Recorder` writing each
-    batch to ``recordings/`` with the resolved config, params and MJCF model (closed with ``stack``)."""
+    batch to ``recordings/`` with the resolved config, params and MJCF model (closed with ``stack``).
+
+    ``earlier``: on resume, the episodes already in the buffer ``[E, T]``. The interrupted recordings
+    (which may hold a cut-off or a not-yet-checkpointed episode that the resumed run collects again) are
+    kept aside as ``*.mcap.interrupted``, and the new recording starts with ``earlier``, so
+    ``recordings/`` holds every episode exactly once."""
     kind = cfg.recorder.kind
     if kind == "off":
         return []
@@ -131,9 +140,22 @@ def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], st
 
     from ..record import open_run_recorder
 
+    if earlier is not None:
+        for old in sorted(run.recordings.glob("*.mcap")):
+            aside = old.with_name(old.name + ".interrupted")
+            k = 0
+            while aside.exists():
+                k += 1
+                aside = old.with_name(f"{old.name}.interrupted.{k}")
+            old.rename(aside)
+            log.warning("resume: kept the interrupted recording %s aside as %s", old.name, aside.name)
     recorder = stack.enter_context(open_run_recorder(
         OmegaConf.to_container(cfg.recorder, resolve=True), run.recordings,
         config=OmegaConf.to_container(cfg, resolve=True), params=params, model_path=model_path))
+    if earlier is not None:
+        for episode in earlier:  # [T] each, in collection order
+            recorder.write(episode.unsqueeze(0))
+            recorder.end_episode()
     log.info("recording to %s", recorder.path)
     return [recorder.write]
 

@@ -22,7 +22,7 @@ from torchrl.envs import EnvBase
 
 from ..sensors import GelSightModel, GelSightParams, coulomb_slip
 from ._seeding import EpisodeSeeder
-from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, load_model, name2id
+from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
 from ._validation import check_action, coerce_params
 from ._workspace import PolarWorkspace
 
@@ -171,6 +171,7 @@ class CableEnv(MjEnvCommon, EnvBase):
     def _configure_model(self) -> None:
         m, w, g = self._model, self.world, self.gel_params
         m.opt.timestep = w.timestep_s
+        keep_failed_state(m)
         self._mocap = int(m.body_mocapid[name2id(m, mujoco.mjtObj.mjOBJ_BODY, "gripper")])
         rig = name2id(m, mujoco.mjtObj.mjOBJ_BODY, "rig")
         scale = w.rig_mass_kg / m.body_mass[rig]

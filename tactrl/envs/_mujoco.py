@@ -21,6 +21,13 @@ _FATAL_WARNINGS = {
 }
 
 
+def keep_failed_state(model: mujoco.MjModel) -> mujoco.MjModel:
+    """Disable MuJoCo's auto-reset on bad accelerations, so a blow-up is seen (and flagged) by the env
+    rather than silently replaced by ``qpos0`` with the clock set back to 0."""
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_AUTORESET)
+    return model
+
+
 def load_model(path: str | Path) -> mujoco.MjModel:
     """Compile an MJCF file; a missing file or bad XML names the file."""
     path = Path(path)

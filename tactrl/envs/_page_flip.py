@@ -22,7 +22,7 @@ from torchrl.envs import EnvBase
 
 from ..primitives import FlipGeometry, PlanarArm
 from ..sensors import BioTacModel, BioTacParams, FingertipContacts
-from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, load_model, name2id
+from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
 from ._seeding import EpisodeSeeder
 from ._page_world import PageWorldParams, page_flip_mjcf, page_flip_scene
 from ._validation import check_action, coerce_params
@@ -100,6 +100,11 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         self.home_joints = self.arm.ik(self.geometry.home_pose)
         self._model = self._load()
         self._model.opt.timestep = world.timestep_s
+        keep_failed_state(self._model)
+        if self._model.opt.cone != mujoco.mjtCone.mjCONE_ELLIPTIC:
+            # _contacts reads efc_force rows as (normal, tangential, tangential): elliptic cones only
+            raise ValueError(f"PageFlipEnv: {world.model_path or 'the page-world MJCF'} must use "
+                             '<option cone="elliptic"/>; the BioTac contact model reads elliptic-cone forces')
         self._data = mujoco.MjData(self._model)
         self._ids()
         self._monitor = InstabilityMonitor(self._data)

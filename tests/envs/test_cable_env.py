@@ -186,6 +186,8 @@ def test_when_physics_blows_up_expect_truncation_flag_and_logged_reason(caplog):
     assert "instability" in caplog.text
     assert torch.isfinite(nxt["observation"]).all()  # the last valid frame, not garbage
     assert torch.equal(nxt["tactile", "markers"], last)
+    # the clock goes on (MuJoCo's auto-reset, which would set it back to 0, is off)
+    assert nxt["time", "sim"].item() == pytest.approx(td["time", "sim"].item() + env.world.step_s)
 
 
 def test_when_friction_is_low_expect_slip_and_relaxed_field():

@@ -199,12 +199,16 @@ def test_when_targets_jump_expect_rate_clipping_flagged(small):
 
 
 def test_when_physics_blows_up_expect_truncation_with_a_flag(small, caplog):
-    small.reset()
+    first = small.reset()
     small.mj_data.qvel[0] = float("inf")
     with caplog.at_level(logging.WARNING):
         td = _step(small, small.home_joints)["next"]
     assert td["safety", "unstable"].item() and td["truncated"].item() and td["done"].item()
     assert "instability" in caplog.text
+    # the last valid reading, never garbage; the clock goes on (MuJoCo's auto-reset is off)
+    for key in ("pdc", "pac", "electrodes", "tdc", "tac"):
+        assert torch.isfinite(td["tactile", key]).all()
+    assert td["time", "sim"].item() == pytest.approx(first["time", "sim"].item() + small.world.step_s)
 
 
 @pytest.mark.parametrize("field,value", [("binder_mass_kg", -1.0), ("n_strips", 1), ("timestep_s", 0.0),
@@ -217,3 +221,12 @@ def test_when_world_parameter_is_invalid_expect_error_naming_the_field(field, va
 def test_when_world_has_an_unknown_field_expect_error_naming_it():
     with pytest.raises(ValueError, match="page_colour"):
         PageFlipEnv(world={"page_colour": "blue"})
+
+
+def test_when_a_custom_model_uses_pyramidal_cones_expect_error_naming_the_option(tmp_path):
+    from tactrl.envs._page_world import PageWorldParams, page_flip_mjcf, page_flip_scene
+
+    (tmp_path / "page_flip.xml").write_text(page_flip_mjcf(PageWorldParams()).replace('cone="elliptic"', 'cone="pyramidal"'))
+    (tmp_path / "scene.xml").write_text(page_flip_scene("page_flip.xml"))
+    with pytest.raises(ValueError, match="elliptic"):
+        PageFlipEnv(world={"model_path": str(tmp_path / "scene.xml")})

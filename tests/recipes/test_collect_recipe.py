@@ -105,16 +105,17 @@ def test_killed_collection_resumes_to_the_same_dataset(tmp_path):
     import sys
     import time
 
-    args = ["collect.rollouts=6", "env.world.episode_steps=80", "collect.progress=false", "seed=5"]
+    args = ["collect.rollouts=8", "env.world.episode_steps=80", "collect.progress=false", "seed=5"]
     script = str(ROOT / "recipes" / "collect.py")
     killed = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, script, *args, f"hydra.run.dir={killed}"], cwd=tmp_path,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     progress = killed / "checkpoints" / "collect.json"
-    deadline = time.time() + 120
-    while time.time() < deadline and proc.poll() is None:
+    deadline = time.time() + 600  # a loaded machine is slow, never a reason to kill early
+    while proc.poll() is None:
         if progress.exists() and json.loads(progress.read_text() or '{"episodes": 0}')["episodes"] >= 2:
             break
+        assert time.time() < deadline, "no checkpoint of 2 episodes within 10 minutes"
         time.sleep(0.02)
     if proc.poll() is not None:
         pytest.skip("the run finished before it could be killed")
@@ -125,7 +126,7 @@ def test_killed_collection_resumes_to_the_same_dataset(tmp_path):
                              capture_output=True, text=True, timeout=300)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     summary = json.loads((killed / "summary.json").read_text())
-    assert summary["episodes"] == 6 and summary["resumed_from_episode"] >= 2
+    assert summary["episodes"] == 8 and summary["resumed_from_episode"] >= 2
     whole = tmp_path / "whole"
     ref = subprocess.run([sys.executable, script, *args, f"hydra.run.dir={whole}"], cwd=tmp_path,
                          capture_output=True, text=True, timeout=300)
@@ -135,6 +136,16 @@ def test_killed_collection_resumes_to_the_same_dataset(tmp_path):
     assert torch.equal(a["next", "observation"], b["next", "observation"])
     assert torch.equal(a["action"], b["action"])
     assert torch.equal(a["collector", "traj_ids"], b["collector", "traj_ids"])  # numbered on, not restarted
+    # recordings/: every episode exactly once, as in the uninterrupted run (the interrupted file kept aside)
+    from tactrl.record import iter_episodes
+
+    assert list((killed / "recordings").glob("*.mcap.interrupted"))
+    got = [e.td for e in iter_episodes(killed / "recordings")]
+    want = [e.td for e in iter_episodes(whole / "recordings")]
+    assert len(got) == len(want) == 8
+    for g, w in zip(got, want):
+        assert torch.equal(g["next", "observation"], w["next", "observation"])
+        assert torch.equal(g["action"], w["action"])
 
 
 def test_when_folder_already_has_a_buffer_expect_refusal_without_resume(recipe, tmp_path):
@@ -144,3 +155,17 @@ def test_when_folder_already_has_a_buffer_expect_refusal_without_resume(recipe, 
     proc = recipe("collect", *TINY, f"hydra.run.dir={out}")
     assert proc.returncode != 0 and "resume=true" in proc.stderr
     assert (out / "summary.json").read_text() == before  # nothing overwritten
+
+
+def test_when_buffer_metadata_was_cut_short_expect_resume_from_the_checkpoint(recipe, tmp_path):
+    """torchrl writes storage_metadata.json in place; a kill mid-write must not make the run unresumable."""
+    out = tmp_path / "run"
+    assert recipe("collect", *TINY, "recorder=off", f"hydra.run.dir={out}").returncode == 0
+    meta = out / "buffer" / "storage" / "storage_metadata.json"
+    meta.write_text(meta.read_text()[:10])
+    (out / "summary.json").unlink()
+    proc = recipe("collect", *TINY, "recorder=off", "resume=true", f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["episodes"] == 2 and summary["resumed_from_episode"] == 2
+    assert len(load_sequence_buffer(out / "buffer")) == 120

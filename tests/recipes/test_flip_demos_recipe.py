@@ -53,3 +53,18 @@ def test_flip_demos_records_each_rollout_with_pac_at_its_own_rate(recipe, tmp_pa
     assert torch.isfinite(td["tactile", "pdc"]).all()
     summary = json.loads((out / "summary.json").read_text())
     assert summary["recordings"]["small"] == str(path)
+
+
+def test_a_large_page_recording_replays_in_the_same_world(recipe, tmp_path):
+    """The recording names the env as built (page, seed), so a re-run rebuilds the large page and the same
+    BioTac units: deviations are exactly zero."""
+    out = tmp_path / "run"
+    proc = recipe("flip_demos", *TINY[1:], "flip.rollouts=1", "flip.pages=[large]", "flip.families=[warping]",
+                  f"hydra.run.dir={out}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rep = tmp_path / "replay"
+    proc = recipe("replay", f"recordings={out / 'recordings'}", "rerun_episodes=1", f"hydra.run.dir={rep}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rerun = json.loads((rep / "summary.json").read_text())["rerun"]
+    assert rerun["episodes"] == 1 and rerun["max_abs_deviation"] == 0.0
+    assert not any(rerun["mismatched_flags"].values())
