@@ -65,7 +65,14 @@ def main(argv: list[str] | None = None) -> int:
         if len(files) != 1:
             print("error: --recover takes exactly one file", file=sys.stderr)
             return 2
-        rep = recover(files[0], args.recover)
+        try:
+            rep = recover(files[0], args.recover)
+        except (RecordingError, OSError) as err:  # unreadable: nothing to recover
+            text = str(err)
+            if str(files[0]) not in text:
+                text = f"{files[0]}: {text}"
+            print("error: cannot recover " + " ".join(text.split()), file=sys.stderr)
+            return 2
         print(json.dumps(rep.to_dict()) if args.json else
               f"recovered {rep.messages} messages ({rep.episodes_ended} episodes ended, {rep.episodes_cut} cut off) "
               f"from {rep.source}; {rep.bytes_lost} bytes lost -> {rep.out}")

@@ -6,6 +6,7 @@ import hashlib
 import json
 import os
 import shutil
+import uuid
 import warnings
 from collections.abc import Callable, Iterable
 from pathlib import Path
@@ -23,6 +24,7 @@ from ._recorder import TRAJ_KEY
 FILE_KEY = ("recording", "file")
 EPISODE_KEY = ("recording", "episode")
 RECORDED_TRAJ_KEY = ("recording", "traj_ids")
+MARKER = ".tactrl-mcap-dataset"  # written into every dataset root tactrl builds
 
 
 def _cache_root() -> Path:
@@ -45,7 +47,10 @@ class McapDataset(BaseDatasetExperienceReplay):
         slice_len: with the default sampler, sample ``slice_len``-step windows of one episode
             (``SliceSampler(strict_length=True)``); ``None``: uniform transitions.
         root: folder of the memmap (default ``$TACTRL_CACHE/mcap/<fingerprint>``, reused while the
-            files and filters are unchanged); ``rebuild=True`` rebuilds it.
+            files and filters are unchanged); ``rebuild=True`` rebuilds it. A rebuild replaces the folder
+            only if tactrl made it (it holds ``episodes.json`` or ``.tactrl-mcap-dataset``) or it is empty,
+            and never one holding an input recording (``RecordingError`` otherwise). The memmap is built in
+            a temporary sibling folder and renamed into place when complete.
         topics, start_s, end_s, strict: as in :func:`tactrl.record.iter_episodes`.
         min_length: drop pieces shorter than this (with a warning), e.g. ``slice_len``.
     """
@@ -122,7 +127,52 @@ class McapDataset(BaseDatasetExperienceReplay):
             for ep in iter_episodes(f, **kw):
                 yield i, ep
 
+    def _check_replaceable(self) -> None:
+        """Raise unless ``self.root`` may be deleted: absent, empty, or a tactrl dataset folder without
+        any of the input recordings in it."""
+        root = self.root
+        if not root.exists() and not root.is_symlink():
+            return
+        real = root.resolve()
+        for f in self.files:
+            if f.resolve().is_relative_to(real):
+                raise RecordingError(f"dataset root holds the input recording {f}; refusing to delete it", path=root)
+        if not root.is_dir():
+            raise RecordingError("not a tactrl dataset folder; refusing to delete it", path=root)
+        if (root / MARKER).is_file() or not any(root.iterdir()):
+            return
+        try:
+            meta = json.loads(self.meta_path.read_text())
+            if isinstance(meta, dict) and "fingerprint" in meta and "episodes" in meta:
+                return
+        except (OSError, ValueError):
+            pass
+        raise RecordingError(f"not a tactrl dataset folder; refusing to delete it (it holds neither "
+                             f"{self.meta_path.name} nor {MARKER}, and is not empty)", path=root)
+
     def _build(self) -> TensorDict:
+        self._check_replaceable()
+        self.root.parent.mkdir(parents=True, exist_ok=True)
+        token = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
+        tmp = self.root.with_name(f".{self.root.name}.building-{token}")
+        try:
+            self._fill(tmp)
+            self._check_replaceable()  # again: the folder may have changed while we read
+            if self.root.exists() or self.root.is_symlink():
+                old = self.root.with_name(f".{self.root.name}.old-{token}")
+                self.root.rename(old)
+                tmp.rename(self.root)
+                shutil.rmtree(old, ignore_errors=True)
+            else:
+                tmp.rename(self.root)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
+        # reopen from the final place (the memmap built in ``tmp`` names files there)
+        return TensorDict.load_memmap(self.data_path)
+
+    def _fill(self, root: Path) -> None:
+        """Write the memmap and ``episodes.json`` into the new folder ``root``."""
         min_len = self.filters["min_length"]
         lengths, short = [], 0
         for _, ep in self._episodes(count_only=True):
@@ -137,9 +187,8 @@ class McapDataset(BaseDatasetExperienceReplay):
         if total == 0:
             raise RecordingError(f"no episodes of >= {min_len} steps in {[str(f) for f in self.files]}",
                                  path=self.files[0])
-        if self.root.exists():
-            shutil.rmtree(self.root)
-        self.root.mkdir(parents=True)
+        root.mkdir()
+        (root / MARKER).write_text("a tactrl McapDataset memmap; tactrl may delete this folder to rebuild it\n")
         data = None
         idx = 0
         self.episodes = []
@@ -155,7 +204,7 @@ class McapDataset(BaseDatasetExperienceReplay):
                 td.set(FILE_KEY, torch.full((n,), fi, dtype=torch.int64))
                 td.set(EPISODE_KEY, torch.full((n,), ep.episode, dtype=torch.int64))
                 if data is None:
-                    data = td[:1].expand(total).memmap_like(self.data_path)
+                    data = td[:1].expand(total).memmap_like(root / self.data_path.name)
                     keys = set(data.keys(include_nested=True, leaves_only=True))
                 got = set(td.keys(include_nested=True, leaves_only=True))
                 if got != keys:
@@ -169,9 +218,11 @@ class McapDataset(BaseDatasetExperienceReplay):
         if idx != total:
             raise RecordingError(f"the recordings changed while being read ({idx} != {total} steps)",
                                  path=self.files[0])
-        self.meta_path.write_text(json.dumps({"fingerprint": self.fingerprint, "files": [str(f) for f in self.files],
-                                              "filters": self.filters, "episodes": self.episodes}, indent=1))
-        return data
+        # the meta file last: a folder with it holds a whole dataset
+        (root / self.meta_path.name).write_text(json.dumps(
+            {"fingerprint": self.fingerprint, "files": [str(f) for f in self.files], "filters": self.filters,
+             "episodes": self.episodes}, indent=1))
+        del data
 
     def __repr__(self) -> str:
         return (f"McapDataset({len(self.files)} file(s), {len(self.episodes)} episodes, {len(self)} transitions, "

@@ -169,6 +169,160 @@ class _DurableStream:
             self._fd = -1
 
 
+def _on_signal(signum: int, frame) -> None:
+    """The one SIGINT/SIGTERM handler of every recorder (a plain function, so ``getsignal(...) is`` it)."""
+    _GUARD.handle(signum, frame)
+
+
+class _SignalGuard:
+    """One process-wide handler for all open recorders (``handle_signals=True``).
+
+    The first recorder registered from the main thread installs :func:`_on_signal` for SIGINT and
+    SIGTERM (not where the current handler is ``SIG_IGN`` or not Python's); the last one closed on
+    the main thread puts the saved handlers back (closed on another thread, the handler stays and,
+    with no recorder open, just passes signals on). On a signal the handler marks every open recorder
+    pending and closes those whose lock it can take without blocking; a recorder busy in ``write`` /
+    ``close`` (on any thread) closes itself when it releases its lock. Once every recorder open at the
+    signal is closed, the signal is re-delivered (``os.kill``) with the guard in pass-through for it,
+    so the main-thread handler hands it, exactly once, to the previous handler (``default_int_handler``
+    -> ``KeyboardInterrupt``; ``SIG_DFL`` -> reset and re-kill), whichever thread did the last close.
+    """
+
+    SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+    def __init__(self) -> None:
+        self._reset()
+
+    def _reset(self) -> None:
+        self._mutex = threading.RLock()
+        self._depth = 0                               # > 0: inside a critical section (on the holder's thread)
+        self._late: list[tuple[int, Any]] = []        # signals that arrived inside one (main thread)
+        self._open: dict[int, Recorder] = {}          # id -> open recorder
+        self._waiting: dict[int, set[int]] = {}       # signum -> ids of recorders to close before passing it on
+        self._passthrough: set[int] = set()           # signums re-delivered: hand the next one to the previous handler
+        self._pid = os.getpid()
+        if not hasattr(self, "_saved"):
+            self._saved: dict[int, Any] = {}          # signum -> handler before ours (present while ours is installed)
+
+    def _after_fork_in_child(self) -> None:  # the parent's recorders are not the child's to close
+        self._reset()
+
+    # critical sections: an RLock, so the main-thread handler interrupting one of them on its own
+    # thread gets in; ``_depth`` tells it so, and it leaves the signal for the section's end
+    def _enter(self) -> None:
+        self._mutex.acquire()
+        self._depth += 1
+
+    def _leave(self) -> None:
+        self._depth -= 1
+        late: list[tuple[int, Any]] = []
+        if self._depth == 0 and self._late:
+            late, self._late = self._late, []
+        self._mutex.release()
+        for signum, frame in late:
+            self.handle(signum, frame)
+
+    @staticmethod
+    def _main_thread() -> bool:
+        return threading.current_thread() is threading.main_thread()
+
+    def register(self, rec: Recorder) -> None:
+        self._enter()
+        try:
+            self._open[id(rec)] = rec
+            if self._main_thread():
+                self._install()
+        finally:
+            self._leave()
+
+    def unregister(self, rec: Recorder) -> None:
+        """``rec`` is closed: forget it, restore the handlers if it was the last (main thread), and pass on
+        every signal that was only waiting for it."""
+        due: list[int] = []
+        self._enter()
+        try:
+            if self._open.pop(id(rec), None) is None:
+                return
+            for signum in list(self._waiting):
+                ids = self._waiting[signum]
+                ids.discard(id(rec))
+                if not ids:
+                    del self._waiting[signum]
+                    due.append(signum)
+            if not self._open and self._main_thread():
+                self._restore()
+            for signum in due:
+                if signum in self._saved:  # ours is still installed: let it pass this one on
+                    self._passthrough.add(signum)
+        finally:
+            self._leave()
+        for signum in due:
+            os.kill(os.getpid(), signum)
+
+    def _install(self) -> None:
+        for sig in self.SIGNALS:
+            cur = signal.getsignal(sig)
+            if cur is _on_signal:
+                continue
+            if cur is signal.SIG_IGN or cur is None:
+                self._saved.pop(sig, None)
+                continue
+            self._saved[sig] = cur
+            signal.signal(sig, _on_signal)
+
+    def _restore(self) -> None:
+        for sig, prev in list(self._saved.items()):
+            if signal.getsignal(sig) is _on_signal:  # not where someone installed another handler since
+                signal.signal(sig, prev)
+            del self._saved[sig]
+        self._passthrough.clear()
+
+    def _pass_on(self, signum: int, frame) -> None:
+        prev = self._saved.get(signum, signal.SIG_DFL)
+        if callable(prev):
+            prev(signum, frame)
+        elif prev == signal.SIG_DFL:
+            signal.signal(signum, signal.SIG_DFL)
+            self._saved.pop(signum, None)
+            os.kill(os.getpid(), signum)
+
+    def handle(self, signum: int, frame) -> None:
+        """The handler (always on the main thread)."""
+        if os.getpid() != self._pid:  # a forked child: nothing of ours to close
+            self._pass_on(signum, frame)
+            return
+        recs: list[Recorder] = []
+        through = False
+        with self._mutex:
+            if self._depth:  # we interrupted a critical section on this thread: act at its end
+                self._late.append((signum, frame))
+                return
+            self._depth += 1
+            try:
+                if signum in self._passthrough:
+                    self._passthrough.discard(signum)
+                    through = True
+                else:
+                    recs = list(self._open.values())
+                    if recs:
+                        self._waiting.setdefault(signum, set()).update(id(r) for r in recs)
+                        for r in recs:
+                            r._pending_close = "signal"
+            finally:
+                self._depth -= 1
+        if through or not recs:
+            self._pass_on(signum, frame)
+            return
+        name = signal.Signals(signum).name
+        for r in recs:
+            r._close_on_signal(name)
+
+
+_GUARD = _SignalGuard()
+if hasattr(os, "register_at_fork"):
+    os.register_at_fork(after_in_child=_GUARD._after_fork_in_child)
+
+
 class Recorder:
     """Write TensorDicts to an MCAP file (a context manager; also closes on SIGINT/SIGTERM).
 
@@ -187,7 +341,9 @@ class Recorder:
         model_path: MJCF scene; it and every ``<include>`` become ``mjcf/<name>`` attachments.
         attachments: more files (paths) or ``(name, bytes, media_type)`` triples.
         metadata: more metadata records, ``name -> {str: str}``.
-        handle_signals: close the file with its summary on SIGINT/SIGTERM, then let the signal act.
+        handle_signals: close the file with its summary on SIGINT/SIGTERM (at once, or when a ``write``
+            in progress on any thread finishes), then let the signal act as it would have (one guard
+            for all recorders; see :class:`_SignalGuard`). ``False``: no handler.
         fsync: fsync every chunk (power-loss safety; slower).
 
     ``write(td)`` takes a single step (batch ``[]``), a sequence ``[T]``, a batch of sequences
@@ -236,11 +392,10 @@ class Recorder:
         self._next_episode = 0
         self._warned: set[Key] = set()
         self._closed = False
-        self._closing = False
-        self._in_write = False
-        self._pending: tuple[int, Any] | None = None
-        self._prev_handlers: dict[int, Any] = {}
-        self._pid = os.getpid()
+        self._lock = threading.Lock()     # held for the whole of write / end_episode / close
+        self._owner: int | None = None    # thread id of the holder
+        self._pending_close: str | None = None  # a close asked for while the lock was held (a signal)
+        self._guarded = False
         self._out = _DurableStream(self.path, fsync)
         self._seen_writes = 0
         try:
@@ -256,7 +411,8 @@ class Recorder:
             self._out.close()
             raise
         if handle_signals:
-            self._install_signal_handlers()
+            self._guarded = True
+            _GUARD.register(self)
 
     # ------------------------------------------------------------------ provenance
     def _write_provenance(self, version, config, params, model_path, attachments, metadata,
@@ -306,53 +462,43 @@ class Recorder:
             self._schemas[name] = self._writer.register_schema(name, ENCODING, file_descriptor_set())
         return self._schemas[name]
 
-    # ------------------------------------------------------------------ signals
-    def _install_signal_handlers(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
+    # ------------------------------------------------------------------ locking, signals
+    def _acquire(self) -> None:
+        if self._owner == threading.get_ident():  # e.g. a signal handler of the caller's calling write
+            raise RecordingError("Recorder used re-entrantly (from a signal handler?) while writing or closing",
+                                 path=self.path)
+        self._lock.acquire()
+        self._owner = threading.get_ident()
+
+    def _release(self) -> None:
+        """Release the lock; then act on what happened meanwhile: a close asked for (a signal) is done
+        now, and a closed recorder leaves the signal guard (which may pass a waiting signal on)."""
+        self._owner = None
+        self._lock.release()
+        if self._closed:
+            if self._guarded:
+                self._guarded = False
+                _GUARD.unregister(self)
+        elif self._pending_close is not None:
+            log.warning("%s: closing the recording on a signal received while it was writing", self.path)
+            try:
+                self.close(self._pending_close)
+            except Exception:  # the signal still acts; don't hide the exception of the write in flight
+                log.exception("%s: closing on a signal failed", self.path)
+
+    def _close_on_signal(self, name: str) -> None:
+        """From the signal guard's handler: close now if no write/close holds the lock, else leave it
+        to the holder (which sees ``_pending_close`` when it releases)."""
+        if self._closed or not self._lock.acquire(blocking=False):
             return
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            prev = signal.getsignal(sig)
-            if prev is signal.SIG_IGN or prev is None:
-                continue
-            self._prev_handlers[sig] = prev
-            signal.signal(sig, self._on_signal)
-
-    def _restore_signal_handlers(self) -> None:
-        if threading.current_thread() is not threading.main_thread():
-            return
-        for sig, prev in self._prev_handlers.items():
-            if signal.getsignal(sig) == self._on_signal:
-                signal.signal(sig, prev)
-        self._prev_handlers = {}
-
-    def _on_signal(self, signum: int, frame) -> None:
-        if os.getpid() != self._pid or self._closed:  # a forked child, or already closed: pass it on
-            self._chain(signum, frame, self._prev_handlers.get(signum, signal.SIG_DFL))
-            return
-        if self._in_write or self._closing:  # never interrupt the writer mid-record
-            self._pending = (signum, frame)
-            return
-        self._close_on_signal(signum, frame)
-
-    def _close_on_signal(self, signum: int, frame) -> None:
-        prev = self._prev_handlers.get(signum, signal.SIG_DFL)
-        log.warning("%s: closing the recording on %s", self.path, signal.Signals(signum).name)
-        self.close(reason="signal")
-        self._chain(signum, frame, prev)
-
-    @staticmethod
-    def _chain(signum: int, frame, prev) -> None:
-        if callable(prev):
-            prev(signum, frame)
-        elif prev == signal.SIG_DFL:
-            signal.signal(signum, signal.SIG_DFL)
-            os.kill(os.getpid(), signum)
-
-    def _run_pending(self) -> None:
-        if self._pending is not None:
-            signum, frame = self._pending
-            self._pending = None
-            self._close_on_signal(signum, frame)
+        self._owner = threading.get_ident()
+        try:
+            log.warning("%s: closing the recording on %s", self.path, name)
+            self._close_locked("signal")
+        except Exception:
+            log.exception("%s: closing on %s failed", self.path, name)
+        finally:
+            self._release()
 
     # ------------------------------------------------------------------ channels
     def _excluded(self, key: Key) -> bool:
@@ -430,6 +576,13 @@ class Recorder:
 
     def write(self, td: TensorDictBase) -> None:
         """Record ``td`` (batch ``[]``, ``[T]``, ``[N, T]`` or more); see the class docstring."""
+        self._acquire()
+        try:
+            self._write(td)
+        finally:
+            self._release()
+
+    def _write(self, td: TensorDictBase) -> None:
         self._check_open()
         if not isinstance(td, TensorDictBase):
             raise TypeError(f"Recorder.write expects a TensorDict, got {type(td).__name__}")
@@ -477,14 +630,9 @@ class Recorder:
         done = self._done(root, nxt, has_next, n_rows, n_steps)
         traj = root.get(TRAJ_KEY)
         traj = traj.reshape(n_rows, n_steps, -1)[..., 0].numpy() if traj is not None else None
-        self._in_write = True
-        try:
-            for row in range(n_rows):
-                self._write_row(row, mode, groups, signature, times, done, traj, n_steps)
-            self.stats.writes += 1
-        finally:
-            self._in_write = False
-        self._run_pending()
+        for row in range(n_rows):
+            self._write_row(row, mode, groups, signature, times, done, traj, n_steps)
+        self.stats.writes += 1
 
     def _times(self, root, nxt, n_rows: int, n_steps: int) -> tuple[np.ndarray | None, np.ndarray | None]:
         """Root and next time of each transition (int ns) ``[N, T]``; ``(None, None)``: wall clock."""
@@ -660,20 +808,31 @@ class Recorder:
 
     def end_episode(self, row: int | None = None) -> None:
         """End the open episode of batch row ``row`` (all rows: ``None``); the next write starts anew."""
-        self._check_open()
-        self._in_write = True
+        self._acquire()
         try:
+            self._check_open()
             for r in ([row] if row is not None else list(self._streams)):
                 self._end_episode(r, "explicit")
         finally:
-            self._in_write = False
-        self._run_pending()
+            self._release()
 
     def close(self, reason: str = "closed") -> None:
-        """End open episodes, write the summary (index, statistics) and close the file. Idempotent."""
-        if self._closed or self._closing:
+        """End open episodes, write the summary (index, statistics) and close the file. Idempotent;
+        waits for a ``write`` in progress on another thread."""
+        if self._closed:
             return
-        self._closing = True
+        if self._owner == threading.get_ident():  # from a signal handler interrupting our own write/close
+            self._pending_close = reason          # done as soon as that releases the lock
+            return
+        self._acquire()
+        try:
+            self._close_locked(reason)
+        finally:
+            self._release()
+
+    def _close_locked(self, reason: str) -> None:
+        if self._closed:
+            return
         try:
             for r in list(self._streams):
                 self._end_episode(r, reason)
@@ -681,12 +840,7 @@ class Recorder:
         finally:
             self._out.close()
             self._closed = True
-            self._closing = False
-            self._restore_signal_handlers()
-        if self._pending is not None:  # a signal arrived while closing: let it act now
-            signum, frame = self._pending
-            self._pending = None
-            self._chain(signum, frame, signal.getsignal(signum))
+            self._pending_close = None
 
     @property
     def closed(self) -> bool:

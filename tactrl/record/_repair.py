@@ -41,7 +41,7 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
 
     Channels, schemas, metadata and attachments are kept (ids renumbered in order of appearance);
     a ``tactrl.recovery`` metadata record notes the source and the loss. ``out_path`` must differ
-    from ``path``.
+    from ``path``. On failure (e.g. ``RecordingError`` for a file that is not MCAP) nothing is written.
     """
     path, out_path = Path(path), Path(out_path)
     if path.resolve() == out_path.resolve():
@@ -55,60 +55,63 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
     schemas: dict[int, Any] = {}
     begun, ended = set(), set()
     comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
-    with open(tmp, "wb") as fh:
-        w = Writer(fh, chunk_size=chunk_size, compression=comp)
-        w.start(profile="", library="tactrl recover")
+    try:
+        with open(tmp, "wb") as fh:
+            w = Writer(fh, chunk_size=chunk_size, compression=comp)
+            w.start(profile="", library="tactrl recover")
 
-        def channel_id(old: int) -> int | None:
-            if old in channel_ids:
+            def channel_id(old: int) -> int | None:
+                if old in channel_ids:
+                    return channel_ids[old]
+                ch = pending_channels.get(old)
+                if ch is None:
+                    return None
+                sid = 0
+                if ch.schema_id:
+                    if ch.schema_id not in schema_ids:
+                        s = schemas.get(ch.schema_id)
+                        if s is None:
+                            return None
+                        schema_ids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
+                    sid = schema_ids[ch.schema_id]
+                channel_ids[old] = w.register_channel(ch.topic, ch.message_encoding, sid, dict(ch.metadata))
                 return channel_ids[old]
-            ch = pending_channels.get(old)
-            if ch is None:
-                return None
-            sid = 0
-            if ch.schema_id:
-                if ch.schema_id not in schema_ids:
-                    s = schemas.get(ch.schema_id)
-                    if s is None:
-                        return None
-                    schema_ids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
-                sid = schema_ids[ch.schema_id]
-            channel_ids[old] = w.register_channel(ch.topic, ch.message_encoding, sid, dict(ch.metadata))
-            return channel_ids[old]
 
-        n_msgs = 0
-        for item in scan(path, report):
-            kind = item[0]
-            if kind == "schema":
-                schemas.setdefault(item[1].id, item[1])
-            elif kind == "channel":
-                pending_channels.setdefault(item[1].id, item[1])
-            elif kind == "message":
-                m = item[1]
-                cid = channel_id(m.channel_id)
-                if cid is None:
-                    continue
-                ch = pending_channels[m.channel_id]
-                if ch.metadata.get("tactrl.role") == "episode":
-                    try:
-                        ev = decode_episode(m.data)
-                        (begun if ev["event"] == "begin" else ended).add(ev["episode"])
-                    except (ValueError, IndexError):
-                        pass
-                w.add_message(cid, m.log_time, m.data, m.publish_time, m.sequence)
-                n_msgs += 1
-            elif kind == "metadata":
-                w.add_metadata(item[1].name, dict(item[1].metadata))
-            elif kind == "attachment":
-                a = item[1]
-                w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
-        rep = RecoveryReport(str(path), str(out_path), report.complete, n_msgs, report.chunks,
-                             len(report.bad_chunks), report.end_offset, report.lost_bytes, len(ended),
-                             len(begun - ended))
-        w.add_metadata("tactrl.recovery", {k: str(v) for k, v in rep.to_dict().items()}
-                       | {"loss": json.dumps(report.loss_messages())})
-        w.finish()
-    tmp.replace(out_path)
+            n_msgs = 0
+            for item in scan(path, report):
+                kind = item[0]
+                if kind == "schema":
+                    schemas.setdefault(item[1].id, item[1])
+                elif kind == "channel":
+                    pending_channels.setdefault(item[1].id, item[1])
+                elif kind == "message":
+                    m = item[1]
+                    cid = channel_id(m.channel_id)
+                    if cid is None:
+                        continue
+                    ch = pending_channels[m.channel_id]
+                    if ch.metadata.get("tactrl.role") == "episode":
+                        try:
+                            ev = decode_episode(m.data)
+                            (begun if ev["event"] == "begin" else ended).add(ev["episode"])
+                        except (ValueError, IndexError):
+                            pass
+                    w.add_message(cid, m.log_time, m.data, m.publish_time, m.sequence)
+                    n_msgs += 1
+                elif kind == "metadata":
+                    w.add_metadata(item[1].name, dict(item[1].metadata))
+                elif kind == "attachment":
+                    a = item[1]
+                    w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+            rep = RecoveryReport(str(path), str(out_path), report.complete, n_msgs, report.chunks,
+                                 len(report.bad_chunks), report.end_offset, report.lost_bytes, len(ended),
+                                 len(begun - ended))
+            w.add_metadata("tactrl.recovery", {k: str(v) for k, v in rep.to_dict().items()}
+                           | {"loss": json.dumps(report.loss_messages())})
+            w.finish()
+        tmp.replace(out_path)
+    finally:  # on any failure (an unreadable file, a full disk, ^C) leave no temp file behind
+        tmp.unlink(missing_ok=True)
     return rep
 
 

@@ -101,6 +101,7 @@ def test_sigterm_closes_the_file_with_its_summary(tmp_path):
 def test_sigint_in_the_parent_closes_the_file_and_raises_keyboard_interrupt(tmp_path):
     from tactrl.record import Recorder
 
+    before = signal.getsignal(signal.SIGINT)  # not necessarily default_int_handler (an earlier test's recorder)
     rec = Recorder(tmp_path / "r.mcap")
     rec.write(child.step_td(0, 0))
     with pytest.raises(KeyboardInterrupt):
@@ -108,4 +109,4 @@ def test_sigint_in_the_parent_closes_the_file_and_raises_keyboard_interrupt(tmp_
         time.sleep(1)
     assert rec.closed
     assert inspect_recording(tmp_path / "r.mcap")["status"] == "complete"
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handler restored
+    assert signal.getsignal(signal.SIGINT) is before  # handler restored

@@ -6,10 +6,14 @@ import warnings
 
 import pytest
 import torch
-from tensordict import MemoryMappedTensor
+from tensordict import MemoryMappedTensor, TensorDict
 
 from tactrl.data import TRAJ_KEY as DATA_TRAJ_KEY
-from tactrl.record import EPISODE_KEY, FILE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY, McapDataset, Recorder, RecordingLossWarning
+from tactrl.record import (
+    EPISODE_KEY, FILE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY, McapDataset, Recorder, RecordingError, RecordingLossWarning,
+    iter_episodes,
+)
+from tactrl.record._dataset import MARKER
 
 from .conftest import assert_bit_exact, make_episodes
 
@@ -91,3 +95,61 @@ def test_a_damaged_recording_gives_its_intact_part_and_a_warning(folder, tmp_pat
     assert any("run1.mcap" in m and "not finished" in m for m in lost) and any("no end marker" in m for m in lost)
     assert 3 * 25 < len(ds) < 3 * 25 + 80
     assert any(not e["complete"] for e in ds.episodes)
+
+
+def test_a_root_holding_the_recordings_is_never_deleted(folder):
+    runs, _ = folder
+    before = sorted(p.name for p in runs.iterdir())
+    with pytest.raises(RecordingError, match="refusing to delete it") as ei:
+        McapDataset(runs, root=runs)
+    assert str(runs) in str(ei.value)
+    with pytest.raises(RecordingError, match="refusing to delete it"):
+        McapDataset(runs / "run0.mcap", root=runs.parent, rebuild=True)  # an ancestor of the input
+    assert sorted(p.name for p in runs.iterdir()) == before
+    assert [e.length for e in iter_episodes(runs / "run0.mcap")] == [25, 25, 25]
+
+
+def test_a_root_that_is_not_a_tactrl_dataset_is_never_deleted(folder, tmp_path):
+    runs, _ = folder
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("precious")
+    with pytest.raises(RecordingError, match="not a tactrl dataset folder; refusing to delete it") as ei:
+        McapDataset(runs, root=mine)
+    assert str(mine) in str(ei.value)
+    assert (mine / "notes.txt").read_text() == "precious" and [p.name for p in mine.iterdir()] == ["notes.txt"]
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no build left behind
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    assert len(McapDataset(runs, root=empty)) == 3 * 25 + 2 * 40  # an empty folder is fine
+
+
+def test_rebuilding_a_dataset_root_replaces_it_whole(folder, tmp_path):
+    runs, _ = folder
+    root = tmp_path / "ds"
+    first = McapDataset(runs, slice_len=5, root=root)
+    assert (root / MARKER).is_file() and (root / "episodes.json").is_file()
+    (root / "stale").write_text("from the old build")
+    again = McapDataset(runs / "run1.mcap", slice_len=5, root=root)  # other inputs: a new fingerprint
+    assert len(again) == 2 * 40 and len(again.episodes) == 2 and not (root / "stale").exists()
+    assert again.sample().batch_size[0] == 20
+    (root / MARKER).unlink()  # the meta file alone also marks it as ours
+    forced = McapDataset(runs, slice_len=5, root=root, rebuild=True)
+    assert len(forced) == len(first) and (root / MARKER).is_file()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no temp/old folders left
+    reused = McapDataset(runs, slice_len=5, root=root)  # the renamed memmap loads from its final place
+    assert _bits(reused[:]["observation"]).equal(_bits(first[:]["observation"]))
+
+
+def test_a_crash_mid_build_leaves_no_dataset_that_looks_valid(folder, tmp_path, monkeypatch):
+    runs, _ = folder
+    root = tmp_path / "ds"
+
+    def crash(self, *a, **k):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(TensorDict, "memmap_like", crash)
+    with pytest.raises(KeyboardInterrupt):
+        McapDataset(runs, root=root)
+    assert not root.exists()
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []

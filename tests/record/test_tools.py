@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from tactrl.record import Recorder
+from tactrl.record import Recorder, RecordingError, recover
 
 from .conftest import make_episodes
 
@@ -38,6 +38,41 @@ def test_mcap_info_tells_complete_from_recoverable_and_recovers(tmp_path):
     assert proc.returncode == 0 and "recovered" in proc.stdout and "status:    complete" in proc.stdout
     (tmp_path / "junk.mcap").write_bytes(b"junk")
     assert _info(tmp_path / "junk.mcap").returncode == 2
+
+
+def test_mcap_info_recover_of_an_unreadable_file_says_so_and_exits_2(tmp_path):
+    (tmp_path / "junk.mcap").write_bytes(b"junk")
+    proc = _info("--recover", tmp_path / "out" / "fixed.mcap", tmp_path / "junk.mcap")
+    assert proc.returncode == 2, (proc.returncode, proc.stderr)
+    assert "Traceback" not in proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and str(tmp_path / "junk.mcap") in lines[0]
+    assert not (tmp_path / "out" / "fixed.mcap").exists()
+    assert not (tmp_path / "out" / ".fixed.mcap.tmp").exists()
+
+
+def test_recover_leaves_no_temp_file_when_it_fails(tmp_path, monkeypatch):
+    (tmp_path / "junk.mcap").write_bytes(b"junk")
+    with pytest.raises(RecordingError, match="junk.mcap"):
+        recover(tmp_path / "junk.mcap", tmp_path / "out" / "fixed.mcap")
+    assert list((tmp_path / "out").iterdir()) == []
+    # a failure half way through the rewrite (the temp file already holds records)
+    with Recorder(tmp_path / "r.mcap", chunk_size=1024) as rec:
+        rec.write(make_episodes(2, 20))
+    from tactrl.record import _repair
+
+    real_scan = _repair.scan
+
+    def failing_scan(path, report):
+        for i, item in enumerate(real_scan(path, report)):
+            if i == 50:
+                raise OSError("disk gone")
+            yield item
+
+    monkeypatch.setattr(_repair, "scan", failing_scan)
+    with pytest.raises(OSError, match="disk gone"):
+        recover(tmp_path / "r.mcap", tmp_path / "out" / "fixed.mcap")
+    assert list((tmp_path / "out").iterdir()) == []
 
 
 @pytest.mark.slow

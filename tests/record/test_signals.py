@@ -1,0 +1,218 @@
+"""The recorders' one signal guard: a SIGINT/SIGTERM closes every open recorder (at once, or as soon as
+a write in flight on any thread finishes, even one that raises), then acts exactly once as before."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+import warnings
+from pathlib import Path
+
+import pytest
+import torch
+
+from tactrl.record import Recorder, RecordingLossWarning, inspect_recording, iter_episodes
+from tactrl.record._recorder import _on_signal
+
+from . import _writer_child as child
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+
+pytestmark = pytest.mark.skipif(threading.current_thread() is not threading.main_thread(),
+                                reason="signal handlers need the main thread")
+
+
+def _seq(e: int, k0: int, n: int):
+    return torch.stack([child.step_td(e, k) for k in range(k0, k0 + n)])
+
+
+@pytest.fixture
+def handlers():
+    """The SIGINT/SIGTERM handlers before the test (an earlier test's open recorder may have put ours)."""
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    yield saved
+    for s, h in saved.items():
+        if signal.getsignal(s) is not h:
+            signal.signal(s, h)
+
+
+def _complete(path: Path) -> list:
+    assert inspect_recording(path)["status"] == "complete"
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", RecordingLossWarning)  # a finished file: no loss to report
+        return list(iter_episodes(path))
+
+
+_THREAD_CHILD = textwrap.dedent("""
+    import os, signal, sys, threading, time
+    sys.path.insert(0, {here!r})
+    import torch
+    from _writer_child import step_td
+    from tactrl.record import Recorder, RecorderClosedError
+
+    out, status = sys.argv[1], sys.argv[2]
+    rec = Recorder(out, chunk_size=4096)
+    write_row, calls = rec._write_row, [0]
+
+    def hooked(*a, **k):  # the 3rd write, mid-write, on the worker thread: SIGTERM
+        calls[0] += 1
+        if calls[0] == 3:
+            os.kill(os.getpid(), signal.SIGTERM)
+            time.sleep(0.5)  # the main thread's handler runs meanwhile; it must not close us mid-write
+            with open(status, "w") as f:
+                f.write(f"{{rec.closed}} {{rec._pending_close}} {{threading.current_thread().name}}")
+        return write_row(*a, **k)
+
+    rec._write_row = hooked
+
+    def work():
+        try:
+            for j in range(1000):
+                rec.write(torch.stack([step_td(0, k) for k in range(5 * j, 5 * j + 5)]))
+        except RecorderClosedError:
+            pass
+
+    t = threading.Thread(target=work, name="worker")
+    t.start()
+    while t.is_alive():
+        t.join(0.05)
+    sys.exit(3)  # the signal did not act
+""")
+
+
+def test_sigterm_during_a_worker_thread_write_closes_the_file_then_kills_the_process(tmp_path):
+    script = tmp_path / "thread_child.py"
+    script.write_text(_THREAD_CHILD.format(here=str(HERE)))
+    out, status = tmp_path / "w.mcap", tmp_path / "status"
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.run([sys.executable, str(script), str(out), str(status)], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == -signal.SIGTERM, (proc.returncode, proc.stderr[-3000:])
+    assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
+    assert status.read_text().split() == ["False", "signal", "worker"]  # deferred, not closed mid-write
+    eps = _complete(out)
+    assert sum(e.length for e in eps) == 15  # all three writes, the one in flight included
+    assert eps[-1].reason == "signal"
+
+
+def test_non_lifo_close_restores_the_handlers_and_sigint_raises(tmp_path, handlers):
+    a = Recorder(tmp_path / "a.mcap")
+    b = Recorder(tmp_path / "b.mcap")
+    assert signal.getsignal(signal.SIGINT) is _on_signal and signal.getsignal(signal.SIGTERM) is _on_signal
+    a.close()
+    b.close()
+    assert signal.getsignal(signal.SIGINT) is handlers[signal.SIGINT]
+    assert signal.getsignal(signal.SIGTERM) is handlers[signal.SIGTERM]
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1)
+
+
+def test_sigint_closes_every_open_recorder_then_raises_once(tmp_path, handlers):
+    recs = [Recorder(tmp_path / f"{i}.mcap") for i in range(3)]
+    for i, r in enumerate(recs):
+        r.write(_seq(i, 0, 3))
+    with pytest.raises(KeyboardInterrupt):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1)
+    assert all(r.closed for r in recs)
+    for i in range(3):
+        assert [e.reason for e in _complete(tmp_path / f"{i}.mcap")] == ["signal"]
+    assert signal.getsignal(signal.SIGINT) is handlers[signal.SIGINT]
+
+
+def test_a_signal_during_a_write_that_raises_still_closes_and_acts(tmp_path, handlers):
+    rec = Recorder(tmp_path / "r.mcap")
+    rec.write(_seq(0, 0, 4))
+    seen = []
+
+    def boom(*a, **k):
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(0.05)  # the handler has run: the write holds the lock, so it only marked us
+        seen.append((rec.closed, rec._pending_close))
+        raise RuntimeError("boom")
+
+    rec._write_row = boom
+    with pytest.raises(KeyboardInterrupt) as ei:
+        rec.write(_seq(0, 4, 4))
+    assert seen == [(False, "signal")]
+    assert isinstance(ei.value.__context__, RuntimeError)  # the write's own error is kept as the context
+    assert rec.closed
+    assert sum(e.length for e in _complete(tmp_path / "r.mcap")) == 4
+    assert signal.getsignal(signal.SIGINT) is handlers[signal.SIGINT]
+
+
+def test_a_signal_while_registering_channels_waits_for_the_write(tmp_path, handlers):
+    rec = Recorder(tmp_path / "r.mcap")
+    channel = rec._channel
+    seen = []
+
+    def first_channel(*a, **k):  # the very first thing write does with the writer
+        if not seen:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.05)
+            seen.append(rec.closed)
+        return channel(*a, **k)
+
+    rec._channel = first_channel
+    with pytest.raises(KeyboardInterrupt):
+        rec.write(_seq(0, 0, 6))
+    assert seen == [False] and rec.closed
+    eps = _complete(tmp_path / "r.mcap")
+    assert sum(e.length for e in eps) == 6 and eps[-1].reason == "signal"
+
+
+def test_sigint_during_a_worker_thread_write_raises_in_the_main_thread(tmp_path, handlers):
+    rec = Recorder(tmp_path / "r.mcap")
+    write_row = rec._write_row
+    seen = []
+
+    def slow(*a, **k):
+        if not seen:
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(0.3)
+            seen.append(rec.closed)
+        return write_row(*a, **k)
+
+    rec._write_row = slow
+    t = threading.Thread(target=rec.write, args=(_seq(0, 0, 5),))
+    with pytest.raises(KeyboardInterrupt):
+        t.start()
+        while t.is_alive():
+            t.join(0.05)
+        time.sleep(1)
+    t.join()
+    assert seen == [False] and rec.closed
+    assert sum(e.length for e in _complete(tmp_path / "r.mcap")) == 5
+    Recorder(tmp_path / "s.mcap").close()  # closed on the worker, the guard stayed; a main-thread close restores
+    assert signal.getsignal(signal.SIGINT) is handlers[signal.SIGINT]
+
+
+def test_closed_on_a_worker_thread_the_guard_stays_and_passes_signals_on(tmp_path, handlers):
+    rec = Recorder(tmp_path / "r.mcap")
+    t = threading.Thread(target=rec.close)
+    t.start()
+    t.join()
+    assert rec.closed
+    assert signal.getsignal(signal.SIGINT) is _on_signal  # only the main thread may restore it
+    with pytest.raises(KeyboardInterrupt):  # with nothing open it just passes the signal on
+        os.kill(os.getpid(), signal.SIGINT)
+        time.sleep(1)
+    Recorder(tmp_path / "s.mcap").close()  # the next main-thread close puts the saved handlers back
+    assert signal.getsignal(signal.SIGINT) is handlers[signal.SIGINT]
+    assert signal.getsignal(signal.SIGTERM) is handlers[signal.SIGTERM]
+
+
+def test_handle_signals_false_installs_nothing(tmp_path, handlers):
+    with Recorder(tmp_path / "r.mcap", handle_signals=False) as rec:
+        assert signal.getsignal(signal.SIGINT) is handlers[signal.SIGINT]
+        with pytest.raises(KeyboardInterrupt):
+            os.kill(os.getpid(), signal.SIGINT)
+            time.sleep(1)
+        assert not rec.closed
