@@ -182,17 +182,11 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
 def _page_recorder(cfg: DictConfig, run: RunDir, env, page: str, env_seed: int):
     """``recordings/<stem>_<page>.mcap`` for ``recorder.kind == "mcap"``, else None. The embedded config
     names the env exactly as built here (page, seed), so a replay rebuilds the same world and sensors."""
-    rc = cfg.get("recorder")
-    if rc is None or rc.kind == "off":
-        return None
-    if rc.kind != "mcap":
-        raise ValueError(f"recorder.kind must be 'off' or 'mcap', got {rc.kind!r}")
-    from ..record import open_run_recorder
+    from ._run import open_configured_recorder
 
-    options = OmegaConf.to_container(rc, resolve=True)
-    stem = Path(str(options.get("file") or "flip_demos.mcap"))
-    options["file"] = f"{stem.stem}_{page}{stem.suffix or '.mcap'}"
+    rc = cfg.get("recorder")
+    stem = Path(str((rc.get("file") if rc is not None else None) or "flip_demos.mcap"))
     config = OmegaConf.to_container(cfg, resolve=True)
     config["env"].update(page=page, seed=env_seed)
-    return open_run_recorder(options, run.recordings, config=config, params=env.params_dict(),
-                             attachments=env.mjcf_attachments())
+    return open_configured_recorder(rc, run.recordings, file=f"{stem.stem}_{page}{stem.suffix or '.mcap'}",
+                                    config=config, params=env.params_dict(), attachments=env.mjcf_attachments())

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 from hydra.utils import instantiate
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import EnvBase, ParallelEnv, SerialEnv
 
 from ..runs import RunDir, atomic_write_json
@@ -122,6 +122,23 @@ def _open_buffer(run: RunDir, cfg: DictConfig, episode_steps: int, step_s: float
                                 sim_seconds=episodes * episode_steps * step_s, wall_seconds=wall)
 
 
+def open_configured_recorder(recorder_cfg: DictConfig | None, folder: Path, file: str | None = None,
+                             **provenance: Any):
+    """The recorder a recipe's ``recorder`` config asks for: ``off`` (or absent) None, ``mcap`` a
+    :class:`tactrl.record.Recorder` in ``folder`` (``file`` overrides the configured file name)."""
+    kind = "off" if recorder_cfg is None else recorder_cfg.kind
+    if kind == "off":
+        return None
+    if kind != "mcap":
+        raise ValueError(f"recorder.kind must be 'off' or 'mcap', got {kind!r}")
+    from ..record import open_run_recorder
+
+    options = OmegaConf.to_container(recorder_cfg, resolve=True)
+    if file is not None:
+        options["file"] = file
+    return open_run_recorder(options, folder, **provenance)
+
+
 def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], stack: ExitStack,
                         model_path: str | Path | None = None, earlier: Any | None = None) -> list:
     """Batch hooks for ``cfg.recorder``: ``off`` none; ``mcap`` a :class:`tactrl.record.Recorder` writing each
@@ -131,16 +148,9 @@ def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], st
     (which may hold a cut-off or a not-yet-checkpointed episode that the resumed run collects again) are
     kept aside as ``*.mcap.interrupted``, and the new recording starts with ``earlier``, so
     ``recordings/`` holds every episode exactly once."""
-    kind = cfg.recorder.kind
-    if kind == "off":
+    if cfg.recorder.kind == "off":
         return []
-    if kind != "mcap":
-        raise ValueError(f"recorder.kind must be 'off' or 'mcap', got {kind!r}")
-    from omegaconf import OmegaConf
-
-    from ..record import open_run_recorder
-
-    if earlier is not None:
+    if earlier is not None and cfg.recorder.kind == "mcap":
         for old in sorted(run.recordings.glob("*.mcap")):
             aside = old.with_name(old.name + ".interrupted")
             k = 0
@@ -149,9 +159,9 @@ def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], st
                 aside = old.with_name(f"{old.name}.interrupted.{k}")
             old.rename(aside)
             log.warning("resume: kept the interrupted recording %s aside as %s", old.name, aside.name)
-    recorder = stack.enter_context(open_run_recorder(
-        OmegaConf.to_container(cfg.recorder, resolve=True), run.recordings,
-        config=OmegaConf.to_container(cfg, resolve=True), params=params, model_path=model_path))
+    recorder = stack.enter_context(open_configured_recorder(
+        cfg.recorder, run.recordings, config=OmegaConf.to_container(cfg, resolve=True), params=params,
+        model_path=model_path))
     if earlier is not None:
         for episode in earlier:  # [T] each, in collection order
             recorder.write(episode.unsqueeze(0))

@@ -153,7 +153,6 @@ class CableEnv(MjEnvCommon, EnvBase):
         self._renderer = OffscreenRenderer(self._model, self.world.render_width, self.world.render_height,
                                            self.world.camera)
         self.sensor = GelSightModel(self.gel_params)
-        self._substeps = round(self.world.step_s / self.world.timestep_s) // int(self.world.interp_chunks)
         self._seeder = EpisodeSeeder(first_episode)
         self._episode_seed = 0
         self._rng = np.random.default_rng(0)
