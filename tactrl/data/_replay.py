@@ -15,14 +15,13 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
-from ..record import (
-    EPISODE_KEY, FILE_KEY, RECORDED_TRAJ_KEY, RecordingLossWarning, iter_episodes, read_meta, recording_files,
-)
+from ..record import McapDataset, RecordingLossWarning, iter_episodes, read_meta, recording_files
 from ..runs import RunDir
 from ._buffers import TRAJ_KEY, save_buffer, sequence_buffer
 
 log = logging.getLogger(__name__)
 
+FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY = McapDataset.FILE_KEY, McapDataset.EPISODE_KEY, McapDataset.RECORDED_TRAJ_KEY
 EPISODE_SEED_KEY = ("meta", "episode_seed")
 RESET_SEED_KEY = ("meta", "reset_seed")
 

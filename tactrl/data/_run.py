@@ -131,12 +131,19 @@ def open_configured_recorder(recorder_cfg: DictConfig | None, folder: Path, file
         return None
     if kind != "mcap":
         raise ValueError(f"recorder.kind must be 'off' or 'mcap', got {kind!r}")
-    from ..record import open_run_recorder
+    from ..record import Recorder
 
-    options = OmegaConf.to_container(recorder_cfg, resolve=True)
-    if file is not None:
-        options["file"] = file
-    return open_run_recorder(options, folder, **provenance)
+    o = OmegaConf.to_container(recorder_cfg, resolve=True)
+    name = Path(str(file if file is not None else o.get("file", "recording.mcap")))
+    path, k = folder / name, 0
+    while path.exists():  # a resumed run keeps what it recorded before: collect.1.mcap, ...
+        k += 1
+        path = folder / f"{name.stem}.{k}{name.suffix or '.mcap'}"
+    return Recorder(path, chunk_size=int(o.get("chunk_kib", 64)) * 1024, compression=str(o.get("compression", "zstd")),
+                    crc=bool(o.get("crc", True)), fsync=bool(o.get("fsync", False)), time_key=o.get("time_key") or None,
+                    exclude=list(o.get("exclude") or ()), multirate=dict(o.get("multirate") or {}),
+                    live=bool(o.get("live", False)), live_host=str(o.get("live_host", "127.0.0.1")),
+                    live_port=int(o.get("live_port", 8765)), **provenance)
 
 
 def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], stack: ExitStack,

@@ -21,7 +21,7 @@ from ._errors import RecordingError, RecordingLossWarning
 from ._reader import iter_episodes, recording_files
 from ._recorder import TRAJ_KEY
 
-FILE_KEY = ("recording", "file")
+FILE_KEY = ("recording", "file")  # also McapDataset.FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY
 EPISODE_KEY = ("recording", "episode")
 RECORDED_TRAJ_KEY = ("recording", "traj_ids")
 MARKER = ".tactrl-mcap-dataset"  # written into every dataset root tactrl builds
@@ -54,6 +54,8 @@ class McapDataset(BaseDatasetExperienceReplay):
         topics, start_s, end_s, strict: as in :func:`tactrl.record.iter_episodes`.
         min_length: drop pieces shorter than this (with a warning), e.g. ``slice_len``.
     """
+
+    FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY = FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY
 
     def __init__(
         self,

@@ -1,18 +1,25 @@
-"""``recover`` (rewrite a damaged recording whole) and ``inspect_recording`` (what ``mcap_info`` prints)."""
+"""``recover`` (rewrite a damaged recording whole) and ``inspect_recording`` (what ``mcap_info`` prints).
+
+``recover`` writes with mcap's own ``Writer``, not foxglove-sdk: it copies records as they are (channel
+ids, publish times and sequence numbers included), which the SDK's ``Channel.log`` cannot express.
+"""
 
 from __future__ import annotations
 
 import json
+import math
+import warnings
 from collections import defaultdict
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from google.protobuf.message import DecodeError
 from mcap.writer import CompressionType, Writer
 
 from ._errors import RecordingError
-from ._reader import ChannelInfo, ScanReport, scan
-from ._schema import EPISODE_METADATA, decode_episode
+from ._reader import ChannelInfo, ScanReport, check_summary, iter_episodes, scan
+from ._schema import EPISODE_METADATA, TensorView, decode_episode
 
 
 @dataclass
@@ -34,14 +41,22 @@ class RecoveryReport:
         return asdict(self)
 
 
+def _events(msg, ch, begun: set, ended: set) -> None:
+    try:
+        ev = decode_episode(msg.data)
+        (begun if ev["event"] == "begin" else ended).add(ev["episode"])
+    except DecodeError:
+        pass
+
+
 def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 1024,
             compression: str = "zstd") -> RecoveryReport:
-    """Rewrite every readable record of ``path`` (e.g. a file whose writer was killed) into a finished
-    MCAP file ``out_path`` with index and summary; returns what was kept and what was lost.
+    """Rewrite every readable record of ``path`` (e.g. a file whose writer was killed) into a finished MCAP
+    file ``out_path`` with index and summary; returns what was kept and what was lost.
 
-    Channels, schemas, metadata and attachments are kept (ids renumbered in order of appearance);
-    a ``tactrl.recovery`` metadata record notes the source and the loss. ``out_path`` must differ
-    from ``path``. On failure (e.g. ``RecordingError`` for a file that is not MCAP) nothing is written.
+    Channels, schemas, metadata and attachments are kept (ids renumbered in order of appearance); a
+    ``tactrl.recovery`` metadata record notes the source and the loss. ``out_path`` must differ from
+    ``path``. On failure (e.g. ``RecordingError`` for a file that is not MCAP) nothing is written.
     """
     path, out_path = Path(path), Path(out_path)
     if path.resolve() == out_path.resolve():
@@ -51,9 +66,7 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
     tmp = out_path.with_name(f".{out_path.name}.tmp")
     schema_ids: dict[int, int] = {}
     channel_ids: dict[int, int] = {}
-    pending_channels: dict[int, Any] = {}
-    schemas: dict[int, Any] = {}
-    begun, ended = set(), set()
+    schemas, pending, begun, ended = {}, {}, set(), set()
     comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
     try:
         with open(tmp, "wb") as fh:
@@ -61,48 +74,32 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
             w.start(profile="", library="tactrl recover")
 
             def channel_id(old: int) -> int | None:
-                if old in channel_ids:
-                    return channel_ids[old]
-                ch = pending_channels.get(old)
-                if ch is None:
-                    return None
-                sid = 0
-                if ch.schema_id:
-                    if ch.schema_id not in schema_ids:
+                ch = pending.get(old)
+                if old not in channel_ids and ch is not None:
+                    if ch.schema_id and ch.schema_id not in schema_ids:
                         s = schemas.get(ch.schema_id)
                         if s is None:
                             return None
                         schema_ids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
-                    sid = schema_ids[ch.schema_id]
-                channel_ids[old] = w.register_channel(ch.topic, ch.message_encoding, sid, dict(ch.metadata))
-                return channel_ids[old]
+                    channel_ids[old] = w.register_channel(ch.topic, ch.message_encoding,
+                                                          schema_ids.get(ch.schema_id, 0), dict(ch.metadata))
+                return channel_ids.get(old)
 
             n_msgs = 0
-            for item in scan(path, report):
-                kind = item[0]
+            for kind, rec, *_ in scan(path, report):
                 if kind == "schema":
-                    schemas.setdefault(item[1].id, item[1])
+                    schemas.setdefault(rec.id, rec)
                 elif kind == "channel":
-                    pending_channels.setdefault(item[1].id, item[1])
-                elif kind == "message":
-                    m = item[1]
-                    cid = channel_id(m.channel_id)
-                    if cid is None:
-                        continue
-                    ch = pending_channels[m.channel_id]
-                    if ch.metadata.get("tactrl.role") == "episode":
-                        try:
-                            ev = decode_episode(m.data)
-                            (begun if ev["event"] == "begin" else ended).add(ev["episode"])
-                        except (ValueError, IndexError):
-                            pass
-                    w.add_message(cid, m.log_time, m.data, m.publish_time, m.sequence)
+                    pending.setdefault(rec.id, rec)
+                elif kind == "message" and (cid := channel_id(rec.channel_id)) is not None:
+                    if pending[rec.channel_id].metadata.get("tactrl.role") == "episode":
+                        _events(rec, None, begun, ended)
+                    w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
                     n_msgs += 1
                 elif kind == "metadata":
-                    w.add_metadata(item[1].name, dict(item[1].metadata))
+                    w.add_metadata(rec.name, dict(rec.metadata))
                 elif kind == "attachment":
-                    a = item[1]
-                    w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+                    w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
             rep = RecoveryReport(str(path), str(out_path), report.complete, n_msgs, report.chunks,
                                  len(report.bad_chunks), report.end_offset, report.lost_bytes, len(ended),
                                  len(begun - ended))
@@ -116,53 +113,50 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
 
 
 def inspect_recording(path: str | Path) -> dict[str, Any]:
-    """Channels (topic, schema, dtype, shape, role, messages, rate), episodes, status and loss of a recording."""
+    """Channels (topic, schema, dtype, shape, role, messages, rate), episodes, status and loss of a recording;
+    ``lost`` says in steps and seconds what ``McapDataset`` cannot read back."""
     path = Path(path)
     report = ScanReport(path)
-    schemas: dict[int, Any] = {}
-    channels: dict[int, ChannelInfo] = {}
+    _, report.summary_error = check_summary(path)
+    schemas, channels = {}, {}
     counts: dict[int, int] = defaultdict(int)
     last: dict[tuple[int, int], int] = {}
     span: dict[int, list[int]] = defaultdict(lambda: [0, 0])  # intervals within episodes: count, total ns
-    t_min, t_max = None, None
-    begun, ended, metadata, attachments = set(), set(), [], []
-    from ._schema import parse_fields
-
-    for item in scan(path, report):
-        kind = item[0]
+    t_min = t_max = None
+    begun, ended, metadata, attachments, info = set(), set(), [], [], {}
+    message_bytes = 0
+    for kind, rec, *_ in scan(path, report):
         if kind == "schema":
-            schemas[item[1].id] = item[1]
-        elif kind == "channel" and item[1].id not in channels:
-            channels[item[1].id] = ChannelInfo.build(item[1], schemas.get(item[1].schema_id))
+            schemas[rec.id] = rec
+        elif kind == "channel" and rec.id not in channels:
+            channels[rec.id] = ChannelInfo.build(rec, schemas.get(rec.schema_id))
         elif kind == "message":
-            m = item[1]
-            counts[m.channel_id] += 1
-            t_min = m.log_time if t_min is None else min(t_min, m.log_time)
-            t_max = m.log_time if t_max is None else max(t_max, m.log_time)
-            ch = channels.get(m.channel_id)
+            counts[rec.channel_id] += 1
+            message_bytes += len(rec.data) + 31  # as the record sits in a chunk, before compression
+            t_min = rec.log_time if t_min is None else min(t_min, rec.log_time)
+            t_max = rec.log_time if t_max is None else max(t_max, rec.log_time)
+            ch = channels.get(rec.channel_id)
             if ch is None:
                 continue
             if ch.role == "episode":
-                try:
-                    ev = decode_episode(m.data)
-                    (begun if ev["event"] == "begin" else ended).add(ev["episode"])
-                except (ValueError, IndexError):
-                    pass
+                _events(rec, ch, begun, ended)
                 continue
             try:
-                ep = int(parse_fields(m.data).get(1, 0)) if ch.known else 0
-            except (ValueError, IndexError):
+                ep = TensorView.FromString(rec.data).episode if ch.known else 0
+            except DecodeError:
                 ep = 0
-            prev = last.get((m.channel_id, ep))
-            if prev is not None and m.log_time > prev:
-                span[m.channel_id][0] += 1
-                span[m.channel_id][1] += m.log_time - prev
-            last[(m.channel_id, ep)] = m.log_time
+            prev = last.get((rec.channel_id, ep))
+            if prev is not None and rec.log_time > prev:
+                span[rec.channel_id][0] += 1
+                span[rec.channel_id][1] += rec.log_time - prev
+            last[(rec.channel_id, ep)] = rec.log_time
         elif kind == "metadata":
-            if item[1].name != EPISODE_METADATA:
-                metadata.append(item[1].name)
+            if rec.name == "tactrl":
+                info = dict(rec.metadata)
+            if rec.name != EPISODE_METADATA:
+                metadata.append(rec.name)
         elif kind == "attachment":
-            attachments.append({"name": item[1].name, "media_type": item[1].media_type, "bytes": len(item[1].data)})
+            attachments.append({"name": rec.name, "media_type": rec.media_type, "bytes": len(rec.data)})
     rows = []
     for cid, ch in sorted(channels.items()):
         n_int, total = span[cid]
@@ -170,14 +164,41 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
             "id": cid, "topic": ch.topic, "schema": ch.schema_name, "encoding": ch.message_encoding,
             "role": ch.role or "?", "dtype": str(ch.dtype).removeprefix("torch.") if ch.dtype else "",
             "shape": list(ch.shape), "message_shape": list(ch.msg_shape), "messages": counts.get(cid, 0),
-            "rate_hz": (n_int / (total / 1e9)) if total else None, "tactrl": ch.known,
-        })
+            "rate_hz": (n_int / (total / 1e9)) if total else None, "tactrl": ch.known})
+    lost, loss_lines = _loss(path, rows, info, message_bytes, report)
     return {
         "path": str(path), "bytes": report.size, "status": report.status, "complete": report.complete,
-        "messages": report.messages, "chunks": report.chunks, "bad_chunks": len(report.bad_chunks),
-        "readable_until": report.end_offset, "bytes_lost": report.lost_bytes,
+        "summary_ok": report.summary_error is None, "messages": report.messages, "chunks": report.chunks,
+        "bad_chunks": len(report.bad_chunks), "readable_until": report.end_offset, "bytes_lost": report.lost_bytes,
         "episodes": {"begun": len(begun), "ended": len(ended), "cut": len(begun - ended)},
         "log_time_s": [None if t_min is None else t_min / 1e9, None if t_max is None else t_max / 1e9],
-        "channels": rows, "metadata": sorted(set(metadata)), "attachments": attachments,
-        "loss": report.loss_messages(),
+        "channels": rows, "metadata": sorted(set(metadata)), "attachments": attachments, "lost": lost,
+        "loss": report.loss_messages() + loss_lines,
     }
+
+
+def _loss(path: Path, rows, info: dict, message_bytes: int, report: ScanReport) -> tuple[dict, list[str]]:
+    """Steps and seconds lost as McapDataset sees them: steps dropped from damaged or cut-off episodes, and
+    for an unfinished file a bound on what the open chunk held (its size over this file's bytes per step)."""
+    rates = [r["rate_hz"] for r in rows if r["rate_hz"] and r["role"] == "state" and r["tactrl"]]
+    dt = 1.0 / min(rates) if rates else math.nan
+    episodes = ScanReport(path)
+    kept = 0
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            kept = sum(e.length for e in iter_episodes(path, count_only=True, report=episodes))
+    except RecordingError:
+        pass
+    dropped = sum(max(seen - k, 0) for _, k, seen in episodes.dropped)
+    lost = {"steps": dropped, "seconds": dropped * dt, "steps_readable": kept, "step_s": dt}
+    lines = [f"{path}: episode {e}: McapDataset keeps {k} steps ({k * dt:.3g} s), drops {seen - k} "
+             f"({(seen - k) * dt:.3g} s)" for e, k, seen in episodes.dropped if seen > k or not report.complete]
+    steps_seen = kept + dropped
+    if not report.complete and steps_seen and info.get("chunk_size", "").isdigit():
+        per_step = message_bytes / max(steps_seen, 1)
+        bound = math.ceil(int(info["chunk_size"]) / per_step)
+        lost.update(open_chunk_steps_max=bound, open_chunk_seconds_max=bound * dt)
+        lines.append(f"{path}: the writer stopped with a chunk open: up to {bound} more steps ({bound * dt:.3g} s; "
+                     f"{info['chunk_size']} B chunks at ~{per_step:.0f} B per step) never reached the disk")
+    return lost, lines

@@ -9,7 +9,9 @@ import sys
 import torch
 
 from tactrl.data import load_sequence_buffer
-from tactrl.record import McapDataset, TRAJ_KEY, inspect_recording, iter_episodes, read_meta
+from tactrl.record import McapDataset, inspect_recording, iter_episodes, read_meta
+
+TRAJ_KEY = McapDataset.TRAJ_KEY
 
 from .conftest import ROOT
 

@@ -8,7 +8,7 @@ import torch
 from mcap.reader import make_reader
 from tensordict import TensorDict, TensorDictBase
 
-from tactrl.record._schema import parse_fields
+from tactrl.record._schema import TensorView
 
 STATE_LEAVES = {  # key -> (per-step shape, dtype)
     ("observation",): ((6,), torch.float32),
@@ -77,11 +77,17 @@ def assert_bit_exact(got: TensorDictBase, want: TensorDictBase) -> None:
         assert a.contiguous().view(torch.uint8).equal(b.contiguous().view(torch.uint8)), f"{k} differs"
 
 
+def parse_fields(data: bytes) -> dict[int, object]:
+    """A tensor message's fields by number (1 episode, 2 step, 3 sample, 5 data bytes), decoded by protobuf."""
+    v = TensorView.FromString(data)
+    return {1: v.episode, 2: v.step, 3: v.sample, 4: v.shape, 5: v.data}
+
+
 def raw_messages(path) -> list[tuple[str, int, dict]]:
-    """(topic, log_time, parsed protobuf fields) of every message, with mcap's reader, in file order."""
+    """(topic, log_time, parsed protobuf fields) of every tensor message, with mcap's reader, in file order."""
     with open(path, "rb") as f:
         return [(ch.topic, m.log_time, parse_fields(m.data)) for _, ch, m in
-                make_reader(f).iter_messages(log_time_order=False)]
+                make_reader(f).iter_messages(log_time_order=False) if ch.topic != "/tactrl/episode"]
 
 
 @pytest.fixture

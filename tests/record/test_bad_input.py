@@ -14,7 +14,7 @@ from tactrl.record import (
     CorruptChunkError, MissingChannelError, RecorderClosedError, Recorder, RecordingError, RecordingLossWarning,
     ShapeMismatchError, TruncatedRecordingError, UnknownSchemaError, iter_episodes,
 )
-from tactrl.record._reader import _summary
+from tactrl.record._reader import check_summary
 from tactrl.record._schema import step_prefix, tensor_head
 
 from .conftest import assert_bit_exact, make_episodes
@@ -39,7 +39,7 @@ def _read(path, **kw):
 def test_when_file_is_truncated_mid_chunk_expect_earlier_episodes_and_a_loss_warning(recording, tmp_path):
     path, data = recording
     raw = path.read_bytes()
-    summary = _summary(path)
+    summary = check_summary(path)[0]
     cut_at = summary.chunk_indexes[len(summary.chunk_indexes) // 2].chunk_start_offset + 100
     cut = tmp_path / "cut.mcap"
     cut.write_bytes(raw[:cut_at])
@@ -75,7 +75,7 @@ def test_when_file_is_not_mcap_expect_recording_error_naming_it(tmp_path):
 
 def test_when_a_chunk_has_a_bad_crc_expect_it_skipped_with_a_warning_and_the_rest_read(recording, tmp_path):
     path, data = recording
-    summary = _summary(path)
+    summary = check_summary(path)[0]
     victim = summary.chunk_indexes[3]
     raw = bytearray(path.read_bytes())
     raw[victim.chunk_start_offset + victim.chunk_length - 50] ^= 0xFF  # a byte inside its (uncompressed) data

@@ -14,8 +14,8 @@ from pathlib import Path
 import pytest
 import torch
 
-from tactrl.record import RecordingLossWarning, inspect_recording, iter_episodes, recover, scan
-from tactrl.record._reader import ScanReport
+from tactrl.record import RecordingLossWarning, inspect_recording, iter_episodes, recover
+from tactrl.record._reader import ScanReport, scan
 
 from . import _writer_child as child
 from .conftest import assert_bit_exact

@@ -9,11 +9,11 @@ import torch
 from tensordict import MemoryMappedTensor, TensorDict
 
 from tactrl.data import TRAJ_KEY as DATA_TRAJ_KEY
-from tactrl.record import (
-    EPISODE_KEY, FILE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY, McapDataset, Recorder, RecordingError, RecordingLossWarning,
-    iter_episodes,
-)
+from tactrl.record import McapDataset, Recorder, RecordingError, RecordingLossWarning, iter_episodes
 from tactrl.record._dataset import MARKER
+
+FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY = (McapDataset.FILE_KEY, McapDataset.EPISODE_KEY,
+                                                   McapDataset.RECORDED_TRAJ_KEY, McapDataset.TRAJ_KEY)
 
 from .conftest import assert_bit_exact, make_episodes
 
@@ -83,10 +83,10 @@ def test_topic_and_time_filters_reach_the_dataset(folder, tmp_path):
 
 def test_a_damaged_recording_gives_its_intact_part_and_a_warning(folder, tmp_path):
     runs, data = folder
-    from tactrl.record._reader import _summary
+    from tactrl.record._reader import check_summary
 
     raw = (runs / "run1.mcap").read_bytes()
-    last = _summary(runs / "run1.mcap").chunk_indexes[-3]
+    last = check_summary(runs / "run1.mcap")[0].chunk_indexes[-3]
     (runs / "run1.mcap").write_bytes(raw[: last.chunk_start_offset + 50])  # killed while writing the last chunk
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")

@@ -10,8 +10,8 @@ import torch
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 
-from tactrl.record import EPISODE_TOPIC, Recorder, inspect_recording, iter_episodes, read_meta
-from tactrl.record._schema import decode_episode
+from tactrl.record import Recorder, inspect_recording, iter_episodes, read_meta
+from tactrl.record._schema import EPISODE_TOPIC, decode_episode
 
 from .conftest import assert_bit_exact, make_episodes, raw_messages
 
