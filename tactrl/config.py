@@ -56,6 +56,9 @@ class RecorderConfig:
     time_key: str = "time/sim"
     exclude: list[str] = field(default_factory=list)  # keys (a/b) not to record
     multirate: dict[str, Any] = field(default_factory=dict)  # key -> {axis, rate_hz}: sub-step samples
+    live: bool = False  # also serve the channels to the Foxglove app (WebSocket) while recording
+    live_host: str = "127.0.0.1"  # localhost only by default; 0.0.0.0 serves the network
+    live_port: int = 8765  # Foxglove's default; Foxglove app: Open connection -> ws://localhost:8765
 
 
 @dataclass
@@ -173,4 +176,56 @@ __all__ = [
     "RecorderConfig",
     "ReplayRecipeConfig",
     "register_configs",
+    "ConfigError",
+    "validate_collect",
+    "validate_recorder",
 ]
+
+
+# ---- record ----
+class ConfigError(ValueError):
+    """A config value out of range or in disagreement with another, named by its key (one line)."""
+
+
+def _need(ok: bool, key: str, expected: str, got: Any) -> None:
+    if not ok:
+        raise ConfigError(f"{key}: expected {expected}, got {got!r}")
+
+
+def validate_recorder(rc: Any, key_shapes: dict[str, tuple[int, ...]] | None = None, prefix: str = "recorder") -> None:
+    """Check a :class:`RecorderConfig` at start; ``key_shapes`` (``"a/b"`` -> per-step shape) lets multirate axes
+    be checked against the recorded keys' ranks."""
+    _need(rc.kind in ("off", "mcap"), f"{prefix}.kind", "'off' or 'mcap'", rc.kind)
+    if rc.kind == "off":
+        return
+    _need(int(rc.chunk_kib) >= 1, f"{prefix}.chunk_kib", "a chunk size >= 1 (KiB)", rc.chunk_kib)
+    _need(rc.compression in ("zstd", "lz4", "none"), f"{prefix}.compression", "zstd, lz4 or none", rc.compression)
+    _need(0 <= int(rc.live_port) <= 65535, f"{prefix}.live_port", "a TCP port in 0..65535", rc.live_port)
+    for k, v in dict(rc.multirate or {}).items():
+        where = f"{prefix}.multirate.{k}"
+        _need(hasattr(v, "get") and "axis" in v and "rate_hz" in v, where, "{axis: int, rate_hz: float}", v)
+        _need(float(v["rate_hz"]) > 0, f"{where}.rate_hz", "a rate > 0 (Hz)", v["rate_hz"])
+        shape = (key_shapes or {}).get(str(k).strip("/"))
+        if key_shapes is not None:
+            _need(shape is not None, where, f"a recorded key (one of {sorted(key_shapes)})", k)
+            _need(-len(shape) <= int(v["axis"]) < len(shape), f"{where}.axis",
+                  f"an axis of the key's per-step shape {list(shape)} (-{len(shape)}..{len(shape) - 1})", v["axis"])
+
+
+def validate_collect(cfg: Any, episode_steps: int | None = None, action_shape: tuple[int, ...] | None = None,
+                     key_shapes: dict[str, tuple[int, ...]] | None = None) -> None:
+    """Check the collect recipe's config at start (before any run-folder content is made); the env's
+    ``episode_steps``, ``action_shape`` and recorded ``key_shapes`` (from a probe env) check agreement."""
+    c = cfg.collect
+    _need(int(c.rollouts) >= 1, "collect.rollouts", "a number of episodes >= 1", c.rollouts)
+    _need(int(c.num_envs) >= 1, "collect.num_envs", "a number of envs >= 1", c.num_envs)
+    _need(int(c.slice_len) >= 1, "collect.slice_len", "a sequence length >= 1", c.slice_len)
+    if episode_steps is not None:
+        _need(int(c.slice_len) <= episode_steps, "collect.slice_len",
+              f"at most env.world.episode_steps={episode_steps} (a slice never crosses an episode)", c.slice_len)
+    target = str(cfg.policy.get("_target_", ""))
+    if action_shape is not None and target.endswith("RandomSectorPolicy"):
+        _need(tuple(action_shape) == (2,), "env", f"an env with a [2] velocity action for policy {target} "
+              f"(the cable world: env=cable), not {cfg.env.get('_target_')} with action {list(action_shape)}",
+              cfg.env.get("_target_"))
+    validate_recorder(cfg.recorder, key_shapes)

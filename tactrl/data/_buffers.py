@@ -6,7 +6,9 @@ import json
 from pathlib import Path
 
 from tensordict import TensorDict
-from torchrl.data import LazyMemmapStorage, SliceSampler, TensorDictReplayBuffer, TensorStorage
+from torchrl.data import LazyMemmapStorage, SliceSampler, TensorDictReplayBuffer
+
+from ..runs import atomic_write_json
 
 TRAJ_KEY = ("collector", "traj_ids")
 
@@ -44,10 +46,12 @@ def save_buffer(buffer: TensorDictReplayBuffer, path: str | Path) -> Path:
 def load_sequence_buffer(
     path: str | Path, slice_len: int = 50, batch_size: int | None = None, length: int | None = None
 ) -> TensorDictReplayBuffer:
-    """Reopen a buffer written by :func:`save_buffer` in place: its memmaps stay on disk and writable.
+    """Reopen a buffer written by :func:`save_buffer` in place (torchrl's ``ReplayBuffer.loads``): its memmaps
+    stay on disk and writable, further ``extend`` calls append after the saved rows, and :func:`save_buffer`
+    to the same ``path`` only refreshes metadata.
 
-    Further ``extend`` calls append after the saved rows (or after ``length`` rows, to drop a partly
-    written tail) and :func:`save_buffer` to the same ``path`` only refreshes metadata.
+    ``length``: keep only the first ``length`` rows (a resumed run drops a partly written tail); the cut is
+    made on disk, so it holds for every later reopening.
     """
     path = Path(path)
     meta = path / "storage" / "storage_metadata.json"
@@ -60,14 +64,33 @@ def load_sequence_buffer(
             raise ValueError(f"{meta}: unreadable buffer metadata ({err}); the buffer was not saved completely "
                              "(pass length= from a checkpoint to reopen its first rows)") from err
         saved = int(length)  # torchrl writes this file in place: a kill mid-write leaves it cut short
-    data = TensorDict.load_memmap(path / "storage")
+    rows = TensorDict.load_memmap(path / "storage").shape[0]
     n = saved if length is None else int(length)
-    if not 0 <= n <= min(saved, data.shape[0]):
+    if not 0 <= n <= min(saved, rows):
         raise ValueError(f"{path}: length must be in [0, {saved}], got {length}")
-    storage = TensorStorage(storage=data)
-    storage._len = n  # TensorStorage assumes a given storage is full; the saved length says otherwise
-    sampler = SliceSampler(slice_len=slice_len, traj_key=TRAJ_KEY, strict_length=True)
-    buffer = TensorDictReplayBuffer(storage=storage, sampler=sampler,
-                                    batch_size=batch_size if batch_size is not None else 4 * slice_len)
-    buffer._writer._cursor = n % data.shape[0]  # the round-robin writer appends after the kept rows
+    if length is not None:
+        cut_saved_buffer(path, n)
+    buffer = sequence_buffer(path, capacity=rows, slice_len=slice_len, batch_size=batch_size)
+    buffer.loads(path)
     return buffer
+
+
+def cut_saved_buffer(path: str | Path, n: int) -> None:
+    """Make the buffer saved at ``path`` hold its first ``n`` rows, with the writer appending at row ``n``.
+
+    Upstream gap: torchrl (0.15) has no public call to shorten a storage (``Storage`` has no ``set_len`` /
+    ``truncate``; its length lives in the private ``_len``, the writer's position in ``_cursor``). The one
+    public route is the checkpoint that ``ReplayBuffer.loads`` reads, so this rewrites its two length fields
+    (``storage/storage_metadata.json`` ``len``, ``writer/metadata.json`` ``cursor``), atomically.
+    ``tests/data/test_collect_buffer.py`` fails loudly if torchrl changes that format.
+    """
+    path = Path(path)
+    storage, writer = path / "storage" / "storage_metadata.json", path / "writer" / "metadata.json"
+    try:
+        meta = json.loads(storage.read_text())
+    except ValueError:  # cut short by a kill mid-write: torchrl's other fields are fixed for a TensorDict storage
+        meta = {"metadata": {}, "is_pytree": False}
+    rows = TensorDict.load_memmap(path / "storage").shape[0]
+    atomic_write_json(storage, {**meta, "len": int(n)})
+    wmeta = json.loads(writer.read_text()) if writer.is_file() else {}
+    atomic_write_json(writer, {**wmeta, "cursor": int(n) % rows})

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
@@ -34,16 +35,25 @@ def make_env_factory(env_cfg: DictConfig, num_envs: int = 1, parallel: bool = Tr
 
 
 def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
-    """Run the collect recipe in ``run_dir``; returns (and writes) ``summary.json``."""
-    run = RunDir(run_dir)
+    """Run the collect recipe in ``run_dir``; returns (and writes) ``summary.json``. Every config value is
+    checked first (:class:`tactrl.config.ConfigError` naming the key), before the run folder gets content."""
+    from ..config import validate_collect
+
     c = cfg.collect
+    validate_collect(cfg)
     probe = instantiate(cfg.env, _convert_="object")
     episode_steps = int(probe.world.episode_steps)
     step_s = float(probe.world.step_s)
     params = probe.params_dict() if hasattr(probe, "params_dict") else {}
+    shapes = {"/".join(k if isinstance(k, tuple) else (k,)): tuple(v.shape)
+              for k, v in (probe.observation_spec.items(True, True))}
     probe.close()
-    n_envs = max(int(c.num_envs), 1)
+    validate_collect(cfg, episode_steps, tuple(probe.action_spec.shape), shapes)
+    run = RunDir(run_dir)
+    check_run_folder(run.root)
+    n_envs = int(c.num_envs)
     buffer, done = _open_buffer(run, cfg, episode_steps, step_s, n_envs)
+    finished = done.episodes >= int(c.rollouts)  # resume=true on a finished run: nothing to collect or record
     make_env = make_env_factory(cfg.env, n_envs, bool(c.parallel), first_episode=done.episodes // n_envs)
     policy = instantiate(cfg.policy, seed=int(cfg.seed))
     logger = run.logger(cfg.logger.kind)
@@ -54,9 +64,10 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                                                              "wall_seconds": stats.wall_seconds})
 
     with ExitStack() as stack:
-        earlier = buffer[: done.pairs].reshape(done.episodes, episode_steps) if done.episodes else None
-        hooks = open_recorder_hooks(cfg, run, params, stack, model_path=getattr(probe, "model_path", None),
-                                    earlier=earlier)
+        # the buffer's own "index" key is not collected data: the re-recorded episodes leave it out
+        earlier = buffer[: done.pairs].exclude("index").reshape(done.episodes, episode_steps) if done.episodes else None
+        hooks = [] if finished else open_recorder_hooks(cfg, run, params, stack,
+                                                        model_path=getattr(probe, "model_path", None), earlier=earlier)
         stats = collect_episodes(make_env, policy, episodes=int(c.rollouts), episode_steps=episode_steps,
                                  step_s=step_s, buffer=buffer, logger=logger, hooks=hooks,
                                  progress=bool(c.progress), seed=int(cfg.seed), done=done, on_batch=checkpoint)
@@ -92,6 +103,25 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     return summary
 
 
+_RUN_ENTRIES = {".hydra", "metrics", "checkpoints", "plots", "buffer", "recordings", "summary.json"}
+_BUFFER_ENTRIES = {"storage", "sampler", "writer"}  # what torchrl writes under a saved buffer
+
+
+def check_run_folder(root: Path) -> None:
+    """Refuse a folder that holds what a tactrl run does not write (tactrl deletes nothing it did not write):
+    a non-empty folder that is not a run, or a ``buffer/`` with foreign files; ``FileExistsError`` naming it."""
+    foreign = sorted(p.name for p in root.iterdir() if p.name not in _RUN_ENTRIES and p.suffix != ".log")
+    if foreign:
+        raise FileExistsError(f"{root} is not empty and not a tactrl run folder (it holds {foreign[:5]}); "
+                              "refusing to collect into it: choose a new hydra.run.dir")
+    buf = root / "buffer"
+    odd = sorted(str(p.relative_to(buf)) for p in buf.rglob("*") if p.is_file() and
+                 (p.relative_to(buf).parts[0] not in _BUFFER_ENTRIES or p.suffix not in (".memmap", ".json")))
+    if buf.is_dir() and (odd or any(p.name not in _BUFFER_ENTRIES for p in buf.iterdir())):
+        raise FileExistsError(f"{buf} holds files tactrl did not write ({odd[:5] or sorted(os.listdir(buf))[:5]}); "
+                              "refusing to write the buffer there: move them or choose a new hydra.run.dir")
+
+
 def _open_buffer(run: RunDir, cfg: DictConfig, episode_steps: int, step_s: float,
                  n_envs: int) -> tuple[Any, CollectStats]:
     """A fresh buffer, or with ``resume=true`` the run folder's buffer cut to whole rounds of episodes."""
@@ -110,8 +140,8 @@ def _open_buffer(run: RunDir, cfg: DictConfig, episode_steps: int, step_s: float
     progress = run.checkpoints / "collect.json"
     ckpt = json.loads(progress.read_text()) if progress.is_file() else None
     buffer = load_sequence_buffer(path, slice_len=int(c.slice_len), length=None if ckpt is None else ckpt["pairs"])
-    if buffer._storage._storage.shape[0] != capacity:  # noqa: SLF001 - the memmap's row count
-        raise ValueError(f"{path} was made for {buffer._storage._storage.shape[0]} rows; resume with the same "
+    if buffer.storage.max_size != capacity:
+        raise ValueError(f"{path} was made for {buffer.storage.max_size} rows; resume with the same "
                          f"collect.rollouts and env.world.episode_steps (now {capacity} rows)")
     rounds = len(buffer) // (episode_steps * n_envs)
     episodes = min(rounds * n_envs, int(c.rollouts))

@@ -13,10 +13,13 @@ P = TypeVar("P")
 
 
 def check_action(value: Any, shape: tuple[int, ...], key: str = "action") -> np.ndarray:
-    """Return ``value`` as a float64 array of ``shape``; ``ValueError`` naming ``key`` otherwise."""
+    """Return ``value`` (floating point) as a float64 array of ``shape``; ``ValueError`` naming ``key`` otherwise."""
     if value is None:
         raise ValueError(f"missing {key!r} in the input tensordict (expected shape {list(shape)})")
     arr = value.detach().cpu().numpy() if isinstance(value, torch.Tensor) else np.asarray(value)
+    if not np.issubdtype(arr.dtype, np.floating):  # a bool or integer action would be cast silently
+        dtype = value.dtype if isinstance(value, torch.Tensor) else arr.dtype
+        raise ValueError(f"{key!r} must be a floating-point tensor, got dtype {dtype} (shape {list(arr.shape)})")
     if tuple(arr.shape) != tuple(shape):
         raise ValueError(f"{key!r} must have shape {list(shape)}, got {list(arr.shape)}")
     arr = arr.astype(np.float64)

@@ -1,0 +1,22 @@
+"""Actions of a non-floating dtype are refused before any physics, naming 'action' and the dtype."""
+
+import pytest
+import torch
+
+from tactrl.envs import CableEnv, CableWorldParams, PageFlipEnv
+
+
+@pytest.mark.parametrize("dtype", [torch.bool, torch.int64, torch.int32, torch.uint8])
+@pytest.mark.parametrize("make", [lambda: CableEnv(world=CableWorldParams(episode_steps=5)), lambda: PageFlipEnv()],
+                         ids=["cable", "page_flip"])
+def test_when_action_is_not_floating_point_expect_value_error_naming_action_and_dtype(make, dtype):
+    env = make()
+    try:
+        td = env.reset()
+        td.set("action", torch.ones(env.action_spec.shape, dtype=dtype))
+        with pytest.raises(ValueError, match=rf"'action'.*{str(dtype).removeprefix('torch.')}"):
+            env.step(td)
+        td.set("action", env.action_spec.zero().to(torch.float32))  # a float action still steps
+        env.step(td)
+    finally:
+        env.close()
