@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import warnings
 from pathlib import Path
@@ -25,10 +26,13 @@ def _fmt_rate(r: float | None) -> str:
 def print_info(info: dict) -> None:
     ep = info["episodes"]
     print(f"{info['path']}  ({info['bytes'] / 1e6:.2f} MB)")
-    status = info["status"]
+    status, lost = info["status"], info["lost"]
     if status != "complete":
-        status += f": readable up to byte {info['readable_until']}, {info['bytes_lost']} bytes lost, " \
-                  f"{info['bad_chunks']} bad chunk(s)"
+        status += f": McapDataset reads {lost['steps_readable']} steps, drops {lost['steps']} " \
+                  f"({lost['seconds']:.3g} s)" + (f", up to {lost['open_chunk_steps_max']} more steps " \
+                  f"({lost['open_chunk_seconds_max']:.3g} s) were in the chunk open when the writer stopped"
+                                                  if "open_chunk_steps_max" in lost else "") + \
+                  f"; {info['bad_chunks']} bad chunk(s)" + ("" if info["summary_ok"] else "; summary damaged")
     print(f"  status:    {status}")
     lt = info["log_time_s"]
     span = "-" if lt[0] is None else f"{lt[0]:.3f} .. {lt[1]:.3f} s"
@@ -93,4 +97,10 @@ def main(argv: list[str] | None = None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    try:
+        code = main()
+        sys.stdout.flush()
+    except BrokenPipeError:  # `mcap_info.py --json ... | head`: the reader left; say nothing more
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        code = 1
+    sys.exit(code)

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-import os
 from contextlib import ExitStack
 from pathlib import Path
 from typing import Any
@@ -104,7 +103,7 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
 
 
 _RUN_ENTRIES = {".hydra", "metrics", "checkpoints", "plots", "buffer", "recordings", "summary.json"}
-_BUFFER_ENTRIES = {"storage", "sampler", "writer"}  # what torchrl writes under a saved buffer
+_BUFFER_ENTRIES = {"storage", "sampler", "writer", "buffer_metadata.json", "prefetch.pkl"}  # what torchrl writes
 
 
 def check_run_folder(root: Path) -> None:
@@ -116,10 +115,10 @@ def check_run_folder(root: Path) -> None:
                               "refusing to collect into it: choose a new hydra.run.dir")
     buf = root / "buffer"
     odd = sorted(str(p.relative_to(buf)) for p in buf.rglob("*") if p.is_file() and
-                 (p.relative_to(buf).parts[0] not in _BUFFER_ENTRIES or p.suffix not in (".memmap", ".json")))
-    if buf.is_dir() and (odd or any(p.name not in _BUFFER_ENTRIES for p in buf.iterdir())):
-        raise FileExistsError(f"{buf} holds files tactrl did not write ({odd[:5] or sorted(os.listdir(buf))[:5]}); "
-                              "refusing to write the buffer there: move them or choose a new hydra.run.dir")
+                 (p.relative_to(buf).parts[0] not in _BUFFER_ENTRIES or p.suffix not in (".memmap", ".json", ".pkl")))
+    if odd:
+        raise FileExistsError(f"{buf} holds files tactrl did not write ({odd[:5]}); refusing to write the buffer "
+                              "there: move them or choose a new hydra.run.dir")
 
 
 def _open_buffer(run: RunDir, cfg: DictConfig, episode_steps: int, step_s: float,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import random
 import signal
@@ -54,7 +55,7 @@ def _check_prefix(path: Path) -> int:
 
 
 @pytest.mark.parametrize("seed", [0, 1, *(pytest.param(s, marks=pytest.mark.slow) for s in range(2, 8))])
-def test_sigkill_at_a_random_moment_loses_at_most_the_open_chunk(tmp_path, seed):
+def test_sigkill_at_a_random_moment_loses_at_most_the_open_chunk(tmp_path, seed, capsys):
     delay = random.Random(seed).uniform(0.2, 1.5)
     out, (steps, messages, durable), rc = _run_and_signal(tmp_path, signal.SIGKILL, delay, signals=True)
     assert rc == -signal.SIGKILL
@@ -73,6 +74,20 @@ def test_sigkill_at_a_random_moment_loses_at_most_the_open_chunk(tmp_path, seed)
     assert transitions >= (durable // 7) - 2 * child.EPISODE_STEPS
     lost = [str(w.message) for w in caught if issubclass(w.category, RecordingLossWarning)]
     assert any("not finished" in m and "bytes after it" in m for m in lost), lost  # it says what it lost
+    # mcap_info says what McapDataset lost, in steps and seconds (and what the open chunk may have held)
+    info = inspect_recording(out)
+    lost = info["lost"]
+    assert info["status"] == "recoverable" and lost["step_s"] == pytest.approx(0.2)
+    assert lost["steps_readable"] == transitions
+    assert transitions <= steps <= transitions + lost["steps"] + lost["open_chunk_steps_max"] + 1
+    assert lost["open_chunk_seconds_max"] == pytest.approx(lost["open_chunk_steps_max"] * 0.2)
+    spec = importlib.util.spec_from_file_location("mcap_info", ROOT / "tools" / "mcap_info.py")
+    mcap_info = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mcap_info)
+    mcap_info.print_info(info)
+    text = capsys.readouterr().out
+    assert f"McapDataset reads {transitions} steps" in text and "s) were in the chunk open" in text
+    assert "mid-record" not in text and "the 0 bytes" not in text
     # recover rewrites it whole: a finished file with the same messages
     rep = recover(out, tmp_path / "fixed.mcap")
     assert rep.messages == recovered and not rep.source_complete and rep.bytes_lost == report.lost_bytes

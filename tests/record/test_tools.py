@@ -83,3 +83,12 @@ def test_recorder_benchmark_runs_and_prints_json_lines():
     rows = [json.loads(line) for line in proc.stdout.splitlines()]
     assert {r["figure"] for r in rows} == {"recorder_payload_throughput", "collection_throughput_recorder_on"}
     assert all(r["value"] > 0 and r["reference"] > 0 for r in rows)
+
+
+def test_when_json_output_is_piped_into_head_expect_no_broken_pipe_traceback(tmp_path):
+    for i in range(8):
+        with Recorder(tmp_path / f"r{i}.mcap") as rec:
+            rec.write(make_episodes(1, 3))
+    proc = subprocess.run(f"{sys.executable} {ROOT / 'tools' / 'mcap_info.py'} --json {tmp_path} | head -c 10",
+                          shell=True, capture_output=True, text=True, timeout=120)
+    assert "BrokenPipeError" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
