@@ -81,7 +81,8 @@ def test_recorder_benchmark_runs_and_prints_json_lines():
                            "--steps", "20", "--repeats", "1"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     rows = [json.loads(line) for line in proc.stdout.splitlines()]
-    assert {r["figure"] for r in rows} == {"recorder_payload_throughput", "collection_throughput_recorder_on"}
+    assert {r["figure"] for r in rows} == {"recorder_payload_throughput", "bare_writer_throughput",
+                                          "collection_throughput_recorder_on"}
     assert all(r["value"] > 0 and r["reference"] > 0 for r in rows)
 
 

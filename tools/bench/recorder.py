@@ -1,14 +1,16 @@
-"""Recorder throughput: payload MB/s vs mcap's own writer on the same messages; collection with it on vs off.
+"""Recorder throughput, before (mcap's Python writer) and after (foxglove-sdk), and the bare writers.
 
     python tools/bench/recorder.py [--episodes 4] [--steps 450] [--repeats 3]
 
 (a) ``Recorder.write`` of Collector batches from the cable world (all keys, and the marker field alone),
-    and of a synthetic BioTac-like stream with 2200 Hz P_ac sub-samples, payload MB/s (encoded message bytes per wall second, file
-    closed), against ``mcap.writer.Writer`` adding the very messages the Recorder produced (read back
-    from its file), with the same chunk size and compression, in the same run;
+    and of a synthetic BioTac-like stream with 2200 Hz P_ac sub-samples: messages/s and payload MB/s
+    (encoded message bytes per wall second, file closed) for the Recorder on foxglove-sdk (now) and on
+    ``mcap.writer.Writer`` (before: the same Recorder with its writer swapped back, :class:`McapSink`), and
+    for both bare writers adding the very messages the Recorder produced (read back from its file), same
+    chunk size and compression, same run;
 (b) ``collect_episodes`` steps/s with the recorder hook on vs off (same seed; best of ``--repeats``,
     alternating), and the overhead ``1 - on/off``.
-Goals (issue 4): >= 50 MB/s, <= 5 % collection overhead. One JSON line per measurement; never asserts.
+Goals (issue 10): >= 50 MB/s on the cable data, <= 5 % collection overhead. One JSON line per measurement.
 """
 
 from __future__ import annotations
@@ -28,6 +30,43 @@ from tactrl.data import collect_episodes
 from tactrl.envs import CableEnv, CableWorldParams
 from tactrl.policies import RandomSectorPolicy
 from tactrl.record import Recorder
+from tactrl.record._schema import SCHEMA_DATA
+
+
+class McapSink:
+    """The writer the Recorder used before issue 10: mcap's Python ``Writer`` on a write-through file."""
+
+    def __init__(self, path, chunk_size, compression, crc, chunked, live):
+        self.fh = open(path, "wb", buffering=0)
+        comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
+        self.w = Writer(self.fh, chunk_size=chunk_size, compression=comp, use_chunking=chunked, enable_crcs=crc)
+        self.w.start(profile="", library="tactrl bench (mcap writer)")
+        self.schemas = {}
+
+    def channel(self, topic, schema, metadata):
+        if schema not in self.schemas:
+            self.schemas[schema] = self.w.register_schema(schema, "protobuf", SCHEMA_DATA)
+        cid, add = self.w.register_channel(topic, "protobuf", self.schemas[schema], metadata), self.w.add_message
+        return lambda data, t: add(cid, t, data, t)
+
+    def metadata(self, name, values):
+        self.w.add_metadata(name, values)
+
+    def attach(self, name, media_type, data):
+        now = time.time_ns()
+        self.w.add_attachment(now, now, name, media_type, data)
+
+    def flush(self):
+        self.w.flush()
+
+    def close(self):
+        self.w.finish()
+        self.fh.close()
+
+
+class BeforeRecorder(Recorder):
+    def _open_sink(self, chunk_size, compression, crc, chunked, live):
+        return McapSink(self.path, chunk_size, compression, crc, chunked, live)
 
 
 def cable_batch(episodes: int, steps: int) -> TensorDict:
@@ -59,20 +98,22 @@ def biotac_batch(episodes: int, steps: int) -> tuple[TensorDict, dict]:
     return td, {"tactile/pac": {"axis": -1, "rate_hz": 2200.0}}
 
 
-def time_recorder(td: TensorDict, path: Path, multirate: dict | None) -> tuple[float, int, int]:
+def time_recorder(cls, td: TensorDict, path: Path, multirate: dict | None) -> tuple[float, int, int]:
     t0 = time.perf_counter()
-    with Recorder(path, multirate=multirate, handle_signals=False) as rec:
+    with cls(path, multirate=multirate, handle_signals=False) as rec:
         rec.write(td)
-    dt = time.perf_counter() - t0
-    return dt, rec.stats.payload_bytes, rec.stats.messages
+    return time.perf_counter() - t0, rec.stats.payload_bytes, rec.stats.messages
 
 
-def time_raw_writer(src: Path, dst: Path) -> tuple[float, int]:
+def time_bare_writers(src: Path, dst: Path) -> tuple[float, float, int]:
+    """Seconds for mcap's Writer and for foxglove-sdk to write ``src``'s messages (same chunking, zstd)."""
+    import foxglove
+    from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
     with open(src, "rb") as f:
         r = make_reader(f)
         summary = r.get_summary()
         msgs = [(m.channel_id, m.log_time, m.data) for _, _, m in r.iter_messages(log_time_order=False)]
-    payload = sum(len(d) for _, _, d in msgs)
     t0 = time.perf_counter()
     with open(dst, "wb") as fh:
         w = Writer(fh, chunk_size=64 * 1024, compression=CompressionType.ZSTD)
@@ -83,13 +124,27 @@ def time_raw_writer(src: Path, dst: Path) -> tuple[float, int]:
         for cid, t, data in msgs:
             w.add_message(cid, t, data, t)
         w.finish()
-    return time.perf_counter() - t0, payload
+    t_mcap = time.perf_counter() - t0
+    dst.unlink()
+    t0 = time.perf_counter()
+    ctx = foxglove.Context()
+    writer = foxglove.open_mcap(dst, context=ctx, writer_options=MCAPWriteOptions(
+        chunk_size=64 * 1024, compression=MCAPCompression.Zstd))
+    logs = {c.id: foxglove.Channel(c.topic, schema=foxglove.Schema(
+        name=summary.schemas[c.schema_id].name, encoding="protobuf", data=summary.schemas[c.schema_id].data),
+        message_encoding="protobuf", context=ctx, metadata=c.metadata).base.log for c in summary.channels.values()}
+    for cid, t, data in msgs:
+        logs[cid](data, t)
+    writer.close()
+    t_fox = time.perf_counter() - t0
+    dst.unlink()
+    return t_mcap, t_fox, sum(len(d) for _, _, d in msgs)
 
 
-def collection(steps: int, episodes: int, record_to: Path | None) -> float:
+def collection(steps: int, episodes: int, record_to: Path | None, cls=Recorder) -> float:
     hooks, rec = [], None
     if record_to is not None:
-        rec = Recorder(record_to, handle_signals=False)
+        rec = cls(record_to, handle_signals=False)
         hooks = [rec.write]
     t0 = time.perf_counter()
     stats = collect_episodes(lambda: CableEnv(world=CableWorldParams(episode_steps=steps)), RandomSectorPolicy(seed=0),
@@ -115,26 +170,39 @@ def main() -> None:
         datasets = [("cable", cable, None), ("cable_markers_only", markers, None),
                     ("biotac_synthetic", *biotac_batch(a.episodes, a.steps * 20))]
         for name, td, mr in datasets:
-            best_rec, best_raw = float("inf"), float("inf")
-            for _ in range(a.repeats):
-                dt, payload, n_msgs = time_recorder(td, tmp / f"{name}.mcap", mr)
-                raw_dt, raw_payload = time_raw_writer(tmp / f"{name}.mcap", tmp / f"{name}_raw.mcap")
-                best_rec, best_raw = min(best_rec, dt), min(best_raw, raw_dt)
-            assert raw_payload == payload  # the same messages
-            rec_mb, raw_mb = payload / best_rec / 1e6, payload / best_raw / 1e6
-            print(json.dumps({"figure": "recorder_payload_throughput", "data": name, "value": round(rec_mb, 2),
-                              "unit": "MB/s", "reference": round(raw_mb, 2), "reference_name": "mcap.writer.Writer",
-                              "ratio": round(rec_mb / raw_mb, 3), "goal": ">= 50 MB/s", "messages": n_msgs,
-                              "payload_mb": round(payload / 1e6, 3), "bytes_per_message": round(payload / n_msgs, 1),
-                              "file_mb": round((tmp / f"{name}.mcap").stat().st_size / 1e6, 3)}), flush=True)
-        off, on = 0.0, 0.0
+            best = {"after": float("inf"), "before": float("inf"), "mcap": float("inf"), "foxglove": float("inf")}
+            for _ in range(a.repeats):  # alternating, side by side
+                dt, payload, n_msgs = time_recorder(Recorder, td, tmp / f"{name}.mcap", mr)
+                best["after"] = min(best["after"], dt)
+                dt_b, payload_b, _ = time_recorder(BeforeRecorder, td, tmp / f"{name}_before.mcap", mr)
+                best["before"] = min(best["before"], dt_b)
+                t_mcap, t_fox, raw_payload = time_bare_writers(tmp / f"{name}.mcap", tmp / f"{name}_raw.mcap")
+                best["mcap"], best["foxglove"] = min(best["mcap"], t_mcap), min(best["foxglove"], t_fox)
+            assert raw_payload == payload == payload_b  # the same messages
+            for which, ref in (("after", "before"), ("foxglove", "mcap")):
+                v, r = payload / best[which] / 1e6, payload / best[ref] / 1e6
+                print(json.dumps({
+                    "figure": "recorder_payload_throughput" if which == "after" else "bare_writer_throughput",
+                    "data": name, "value": round(v, 2), "unit": "MB/s", "messages_per_s": round(n_msgs / best[which]),
+                    "reference": round(r, 2), "reference_messages_per_s": round(n_msgs / best[ref]),
+                    "reference_name": "Recorder on mcap.writer.Writer (before)" if ref == "before" else "mcap.writer.Writer",
+                    "name": "Recorder on foxglove-sdk (after)" if which == "after" else "foxglove-sdk open_mcap",
+                    "ratio": round(v / r, 3), "goal": ">= 50 MB/s (cable)", "messages": n_msgs,
+                    "payload_mb": round(payload / 1e6, 3), "bytes_per_message": round(payload / n_msgs, 1),
+                    "file_mb": round((tmp / f"{name}.mcap").stat().st_size / 1e6, 3)}), flush=True)
+        runs = {"off": [], "after": [], "before": []}
         for i in range(a.repeats):
-            off = max(off, collection(a.steps, a.episodes, None))
-            on = max(on, collection(a.steps, a.episodes, tmp / f"collect{i}.mcap"))
-        print(json.dumps({"figure": "collection_throughput_recorder_on", "value": round(on, 1), "unit": "steps/s",
-                          "reference": round(off, 1), "reference_name": "recorder off", "ratio": round(on / off, 4),
-                          "overhead": round(1 - on / off, 4), "goal": "overhead <= 0.05",
-                          "episodes": a.episodes, "steps": a.steps}), flush=True)
+            runs["off"].append(collection(a.steps, a.episodes, None))
+            runs["after"].append(collection(a.steps, a.episodes, tmp / f"collect{i}.mcap"))
+            runs["before"].append(collection(a.steps, a.episodes, tmp / f"collect_before{i}.mcap", BeforeRecorder))
+        off = max(runs["off"])
+        for which in ("after", "before"):
+            on = max(runs[which])
+            print(json.dumps({"figure": "collection_throughput_recorder_on", "recorder": which, "value": round(on, 1),
+                              "unit": "steps/s", "reference": round(off, 1), "reference_name": "recorder off",
+                              "ratio": round(on / off, 4), "overhead": round(1 - on / off, 4),
+                              "goal": "overhead <= 0.05", "episodes": a.episodes, "steps": a.steps,
+                              "repeats": {k: [round(x, 1) for x in v] for k, v in runs.items()}}), flush=True)
 
 
 if __name__ == "__main__":
