@@ -56,6 +56,7 @@ class RecorderConfig:
     time_key: str = "time/sim"
     exclude: list[str] = field(default_factory=list)  # keys (a/b) not to record
     multirate: dict[str, Any] = field(default_factory=dict)  # key -> {axis, rate_hz}: sub-step samples
+    flush_s: float = 0.2  # close the chunk after a write once this much wall time passed: kill -9 loses <= one 5 Hz step
     live: bool = False  # also serve the channels to the Foxglove app (WebSocket) while recording
     live_host: str = "127.0.0.1"  # localhost only by default; 0.0.0.0 serves the network
     live_port: int = 8765  # Foxglove's default; Foxglove app: Open connection -> ws://localhost:8765
@@ -200,6 +201,7 @@ def validate_recorder(rc: Any, key_shapes: dict[str, tuple[int, ...]] | None = N
         return
     _need(int(rc.chunk_kib) >= 1, f"{prefix}.chunk_kib", "a chunk size >= 1 (KiB)", rc.chunk_kib)
     _need(rc.compression in ("zstd", "lz4", "none"), f"{prefix}.compression", "zstd, lz4 or none", rc.compression)
+    _need(float(rc.flush_s) >= 0, f"{prefix}.flush_s", "seconds >= 0", rc.flush_s)
     _need(0 <= int(rc.live_port) <= 65535, f"{prefix}.live_port", "a TCP port in 0..65535", rc.live_port)
     for k, v in dict(rc.multirate or {}).items():
         where = f"{prefix}.multirate.{k}"

@@ -172,7 +172,7 @@ def open_configured_recorder(recorder_cfg: DictConfig | None, folder: Path, file
                     crc=bool(o.get("crc", True)), fsync=bool(o.get("fsync", False)), time_key=o.get("time_key") or None,
                     exclude=list(o.get("exclude") or ()), multirate=dict(o.get("multirate") or {}),
                     live=bool(o.get("live", False)), live_host=str(o.get("live_host", "127.0.0.1")),
-                    live_port=int(o.get("live_port", 8765)), **provenance)
+                    live_port=int(o.get("live_port", 8765)), flush_s=float(o.get("flush_s", 0.2)), **provenance)
 
 
 def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], stack: ExitStack,

@@ -6,25 +6,14 @@ from pathlib import Path
 
 
 class RecordingError(ValueError):
-    """A recording that cannot be written or read as asked.
-
-    Attributes:
-        path: the MCAP file.
-        channel: topic of the channel concerned, or ``None``.
-        offset: byte offset in the file of the record concerned (``None`` where it does not apply).
-    """
+    """A recording that cannot be written or read as asked; ``path``, ``channel`` (topic) and ``offset`` (byte
+    offset of the record concerned) say where, ``None`` where they do not apply."""
 
     def __init__(self, message: str, *, path: str | Path | None = None, channel: str | None = None,
                  offset: int | None = None) -> None:
-        self.path = None if path is None else Path(path)
-        self.channel = channel
-        self.offset = offset
-        self.detail = message
+        self.path, self.channel, self.offset, self.detail = None if path is None else Path(path), channel, offset, message
         where = [str(self.path)] if self.path is not None else []
-        if channel is not None:
-            where.append(f"channel {channel}")
-        if offset is not None:
-            where.append(f"byte {offset}")
+        where += [f"channel {channel}"] * (channel is not None) + [f"byte {offset}"] * (offset is not None)
         super().__init__(f"{', '.join(where)}: {message}" if where else message)
 
     def __reduce__(self):  # keep the context through pickling (multiprocessing, joblib)
@@ -61,15 +50,3 @@ class RecorderClosedError(RecordingError):
 
 class RecordingLossWarning(UserWarning):
     """Data was lost (truncation, a bad chunk, an episode cut short); the readable part was returned."""
-
-
-__all__ = [
-    "CorruptChunkError",
-    "MissingChannelError",
-    "RecorderClosedError",
-    "RecordingError",
-    "RecordingLossWarning",
-    "ShapeMismatchError",
-    "TruncatedRecordingError",
-    "UnknownSchemaError",
-]

@@ -241,6 +241,10 @@ class Recorder:
         handle_signals: on SIGINT/SIGTERM close the file with its summary (at once, or when a ``write`` in
             progress finishes), then let the signal act as before. ``False``: no handler.
         fsync: fsync the file at every episode end and on close (power-loss safety).
+        flush_s: close the open chunk after a ``write`` when this much wall time passed since the last flush,
+            so a SIGKILL loses at most the writes of the last ``flush_s`` seconds (plus the one in flight);
+            a 5 Hz robot loop then loses no finished step (``tools/bench/recorder_kill.py``). ``None``: chunks
+            close only when full (``chunk_size``), at episode ends and on close.
         live: also serve every channel over Foxglove's WebSocket protocol on ``live_host:live_port``
             (Foxglove app: Open connection -> Foxglove WebSocket -> ``ws://localhost:8765``); a taken port
             raises :class:`RecordingError` naming it. ``live_port=0`` picks a free port (``live_url``).
@@ -257,7 +261,7 @@ class Recorder:
                  attachments: Iterable[str | Path | tuple[str, bytes, str]] = (),
                  metadata: Mapping[str, Mapping[str, str]] | None = None, handle_signals: bool = True,
                  fsync: bool = False, episode_gap_s: float = 1.0, live: bool = False,
-                 live_host: str = "127.0.0.1", live_port: int = 8765) -> None:
+                 live_host: str = "127.0.0.1", live_port: int = 8765, flush_s: float | None = 0.2) -> None:
         if compression not in ("zstd", "lz4", "none"):
             raise ValueError(f"Recorder: compression must be one of zstd, lz4, none; got {compression!r}")
         if timeline not in ("episodes", "absolute"):
@@ -267,7 +271,7 @@ class Recorder:
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.time_key = None if time_key is None else as_key(time_key)
-        self.timeline, self.fsync = timeline, fsync
+        self.timeline, self.fsync, self.flush_s, self._flushed_at = timeline, fsync, flush_s, time.monotonic()
         self.multirate = {as_key(k): MultiRate.of(v) for k, v in (multirate or {}).items()}
         self.exclude = tuple(as_key(k) for k in exclude)
         self.stats = RecorderStats()
@@ -424,6 +428,8 @@ class Recorder:
         self._acquire()
         try:
             self._write(td)
+            if self.flush_s is not None and time.monotonic() - self._flushed_at >= self.flush_s:
+                self._flush()
         finally:
             self._release()
 
@@ -591,6 +597,7 @@ class Recorder:
 
     def _flush(self) -> None:
         self._sink.flush()
+        self._flushed_at = time.monotonic()
         if self.fsync:
             fd = os.open(self.path, os.O_RDONLY)
             try:
