@@ -9,8 +9,8 @@ k+1. A TensorDict without ``"next"`` holds instants (state channels only). An ep
 or on close; and, as a guard that keeps the once-per-instant storage lossless, where the states stop
 chaining (next[k] != root[k+1]). Each begin and end is a message on ``/tactrl/episode`` (each end also a
 ``tactrl.episode`` metadata record). ``log_time = base_ns + round(t * 1e9)`` with ``t`` the time key (s):
-``timeline="episodes"`` lays episodes end to end (1 s apart), ``"absolute"`` uses ``base_ns = 0``.
-Without a time key, the wall clock.
+``timeline="episodes"`` lays episodes end to end (``episode_gap_s`` apart), ``"absolute"`` uses
+``base_ns = 0``. Without a time key, the wall clock.
 
 Writer: foxglove-sdk's MCAP writer (Rust; zstd on its own thread) on a ``foxglove.Context`` of the
 recorder's own, so several recorders never share channels; ``live=True`` serves the same Context over
@@ -28,6 +28,7 @@ import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -41,14 +42,15 @@ from tensordict import TensorDictBase
 from ._errors import RecorderClosedError, RecordingError, ShapeMismatchError
 from ._provenance import git_revision, mjcf_files, tactrl_version
 from ._schema import (
-    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, channel_metadata, encode_episode,
-    key_topic, sample_field, step_prefix, tensor_head, to_wire, wire_kind,
+    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, Episode, channel_metadata, key_topic,
+    sample_field, step_prefix, tensor_head, to_wire, wire_schema,
 )
 
 log = logging.getLogger(__name__)
 Key = tuple[str, ...]
 TRAJ_KEY: Key = ("collector", "traj_ids")  # same as tactrl.data.TRAJ_KEY (record sits below data)
 _MEDIA = {".xml": "application/xml", ".json": "application/json", ".yaml": "application/yaml", ".txt": "text/plain"}
+_COMPRESSION = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}
 
 
 def as_key(key: str | Iterable[str]) -> Key:
@@ -67,10 +69,8 @@ class MultiRate:
     align: str = "end"
 
     def __post_init__(self) -> None:
-        if not self.rate_hz > 0:
-            raise ValueError(f"MultiRate.rate_hz must be > 0, got {self.rate_hz}")
-        if self.align not in ("end", "start"):
-            raise ValueError(f"MultiRate.align must be 'end' or 'start', got {self.align!r}")
+        if not self.rate_hz > 0 or self.align not in ("end", "start"):
+            raise ValueError(f"MultiRate: rate_hz must be > 0 and align 'end' or 'start', got {self}")
 
     @classmethod
     def of(cls, v: Any) -> MultiRate:
@@ -89,7 +89,6 @@ class RecorderStats:
     messages_durable: int = 0
     payload_bytes: int = 0
     episodes: int = 0
-    writes: int = 0
 
 
 @dataclass
@@ -99,8 +98,7 @@ class _Channel:
     topic: str
     dtype: torch.dtype
     shape: tuple[int, ...]          # per step
-    samples: int                    # 0: one message per step; n: n messages per step
-    axis: int | None
+    axis: int | None                # multi-rate sample axis
     step_bytes: int                 # wire bytes per step
     msg_bytes: int                  # wire bytes per message
     heads: tuple[bytes, ...]        # (sample field +) shape + data header, per sample (one if not multirate)
@@ -110,13 +108,14 @@ class _Channel:
 
 @dataclass
 class _Stream:
+    """The open episode of one batch row."""
+
     episode: int | None = None
     signature: tuple = ()
     mode: str = ""
     step: int = -1                  # index of the last instant written
-    carry: dict[Key, bytes] = field(default_factory=dict)
+    carry: dict[Key, bytes] = field(default_factory=dict)  # the last instant's states: a write must chain on
     traj: int | None = None
-    done: bool = False
     base_ns: int = 0
     last_ns: int = 0
     last_t_ns: int | None = None
@@ -127,8 +126,7 @@ class _Sink:
 
     def __init__(self, path: Path, chunk_size: int, compression: str, crc: bool, chunked: bool,
                  live: tuple[str, int] | None) -> None:
-        self.context = foxglove.Context()
-        self.server = None
+        self.context, self.server = foxglove.Context(), None
         if live is not None:
             try:
                 self.server = foxglove.start_server(name=f"tactrl {path.name}", host=live[0], port=live[1],
@@ -136,9 +134,8 @@ class _Sink:
             except RuntimeError as err:
                 raise RecordingError(f"live view: cannot serve on {live[0]}:{live[1]} (port {live[1]}): {err}; "
                                      "choose another recorder.live_port", path=path) from None
-        comp = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}[compression]
-        opts = MCAPWriteOptions(compression=comp, chunk_size=chunk_size, use_chunks=chunked, profile="",
-                                calculate_chunk_crcs=crc, calculate_data_section_crc=crc,
+        opts = MCAPWriteOptions(compression=_COMPRESSION[compression], chunk_size=chunk_size, use_chunks=chunked,
+                                profile="", calculate_chunk_crcs=crc, calculate_data_section_crc=crc,
                                 calculate_summary_section_crc=crc, calculate_attachment_crcs=crc)
         self.writer = foxglove.open_mcap(path, allow_overwrite=True, context=self.context, writer_options=opts)
         self.channels: list[foxglove.Channel] = []
@@ -170,7 +167,6 @@ class _Sink:
 # ---------------------------------------------------------------- signals: one handler for every open recorder
 _OPEN: dict[int, Recorder] = {}
 _SAVED: dict[int, Any] = {}       # signum -> the handler before ours, while ours is installed
-_SIGNALS = (signal.SIGINT, signal.SIGTERM)
 if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_OPEN.clear)  # a forked child has no recorder of its own to close
 
@@ -179,18 +175,17 @@ def _on_signal(signum: int, frame) -> None:
     """Close every open recorder (waiting for a write in progress on another thread), then pass the signal
     on to the handler before ours. A recorder whose write or close this handler interrupted, on this very
     thread, is closed by that call as it returns, which then passes the signal on."""
-    prev = _SAVED.get(signum, signal.SIG_DFL)
-    recs = list(_OPEN.values())
+    prev, recs = _SAVED.get(signum, signal.SIG_DFL), list(_OPEN.values())
+    mine = [r for r in recs if r._owner == threading.get_ident()]
     for r in recs:
         r._pending_close = "signal"
-    deferred = False
+        if r in mine:
+            r._pending_signal = (signum, frame, prev)
     for r in recs:
-        if r._owner == threading.get_ident():
-            r._pending_signal, deferred = (signum, frame, prev), True
-        else:
+        if r not in mine:
             log.warning("%s: closing the recording on %s", r.path, signal.Signals(signum).name)
             r.close("signal")
-    if not deferred:
+    if not mine:
         _pass_on(signum, frame, prev)
 
 
@@ -204,12 +199,11 @@ def _pass_on(signum: int, frame, prev) -> None:
 
 def _register(rec: Recorder) -> None:
     _OPEN[id(rec)] = rec
-    if threading.current_thread() is threading.main_thread():
-        for sig in _SIGNALS:
-            cur = signal.getsignal(sig)
-            if cur is not _on_signal and cur not in (signal.SIG_IGN, None):
-                _SAVED[sig] = cur
-                signal.signal(sig, _on_signal)
+    for sig in (signal.SIGINT, signal.SIGTERM) if threading.current_thread() is threading.main_thread() else ():
+        cur = signal.getsignal(sig)
+        if cur is not _on_signal and cur not in (signal.SIG_IGN, None):
+            _SAVED[sig] = cur
+            signal.signal(sig, _on_signal)
 
 
 def _unregister(rec: Recorder) -> None:
@@ -230,7 +224,8 @@ class Recorder:
         compression: ``"zstd"``, ``"lz4"`` or ``"none"``.  crc: write chunk, data and summary CRCs.
         chunked: ``False`` writes bare messages (no compression).
         time_key: leaf holding seconds (``("time","sim")``); absent from the data: wall clock.
-        timeline: ``"episodes"`` (lay episodes end to end) or ``"absolute"`` (log_time = time key).
+        timeline: ``"episodes"`` (lay episodes end to end, ``episode_gap_s`` apart) or ``"absolute"``
+            (log_time = time key).
         multirate: key -> :class:`MultiRate` (or ``(axis, rate_hz)`` / ``{"axis", "rate_hz"}``).
         exclude: keys (or key prefixes) not to record.
         config: the run's resolved config (a mapping or ``DictConfig``) -> metadata ``tactrl.config``.
@@ -262,12 +257,9 @@ class Recorder:
                  metadata: Mapping[str, Mapping[str, str]] | None = None, handle_signals: bool = True,
                  fsync: bool = False, episode_gap_s: float = 1.0, live: bool = False,
                  live_host: str = "127.0.0.1", live_port: int = 8765, flush_s: float | None = 0.2) -> None:
-        if compression not in ("zstd", "lz4", "none"):
-            raise ValueError(f"Recorder: compression must be one of zstd, lz4, none; got {compression!r}")
-        if timeline not in ("episodes", "absolute"):
-            raise ValueError(f"Recorder: timeline must be 'episodes' or 'absolute', got {timeline!r}")
-        if chunk_size < 1:
-            raise ValueError(f"Recorder: chunk_size must be >= 1 byte, got {chunk_size}")
+        if compression not in _COMPRESSION or timeline not in ("episodes", "absolute") or not chunk_size >= 1:
+            raise ValueError("Recorder: compression must be zstd, lz4 or none, timeline 'episodes' or 'absolute', "
+                             f"chunk_size >= 1 byte; got {compression!r}, {timeline!r}, {chunk_size!r}")
         self.path = Path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.time_key = None if time_key is None else as_key(time_key)
@@ -279,12 +271,11 @@ class Recorder:
         self._channels: dict[tuple[str, Key], _Channel] = {}
         self._streams: dict[int, _Stream] = {}
         self._warned: set[Key] = set()
-        self._closed = False
-        self._lock = threading.Lock()     # held for the whole of write / end_episode / close
+        self._closed, self._guarded, self._live_host = False, handle_signals, live_host
+        self._lock = threading.Lock()     # held for the whole of write / end_episode / flush / close
         self._owner: int | None = None    # thread id of the holder
         self._pending_close: str | None = None  # a close asked for by a signal
         self._pending_signal: tuple | None = None  # a signal whose handler interrupted our own write/close
-        self._live_host = live_host
         self._sink = self._open_sink(chunk_size, compression, crc, chunked,
                                      (live_host, int(live_port)) if live else None)
         try:
@@ -294,7 +285,6 @@ class Recorder:
         except BaseException:
             self._sink.close()
             raise
-        self._guarded = handle_signals
         if handle_signals:
             _register(self)
 
@@ -307,7 +297,6 @@ class Recorder:
         server = getattr(self._sink, "server", None)
         return None if server is None else f"ws://{self._live_host}:{server.port}"
 
-    # ------------------------------------------------------------------ provenance
     def _write_provenance(self, config, params, model_path, attachments, metadata, options) -> None:
         git = git_revision()
         self._sink.metadata("tactrl", {
@@ -342,29 +331,29 @@ class Recorder:
                 p = Path(item)
                 self._sink.attach(p.name, _MEDIA.get(p.suffix, "application/octet-stream"), p.read_bytes())
 
-    # ------------------------------------------------------------------ locking
-    def _acquire(self) -> None:
+    @contextmanager
+    def _locked(self):
+        """Hold the recorder for one call; on the way out, a close a signal asked for meanwhile is done, and a
+        signal whose handler interrupted this very call is passed on once the file is closed."""
         if self._owner == threading.get_ident():  # e.g. a signal handler of the caller's calling write
             raise RecordingError("Recorder used re-entrantly (from a signal handler?) while writing or closing",
                                  path=self.path)
         self._lock.acquire()
         self._owner = threading.get_ident()
+        try:
+            yield
+        finally:
+            self._owner = None
+            self._lock.release()
+            if self._pending_close is not None and not self._closed:
+                self.close(self._pending_close)
+            if self._closed and self._guarded:
+                self._guarded = False
+                _unregister(self)
+            pending, self._pending_signal = self._pending_signal, None
+            if pending is not None and self._closed:
+                _pass_on(*pending)
 
-    def _release(self) -> None:
-        """Release the lock; a close a signal asked for meanwhile is done now, and a signal whose handler
-        interrupted this very call is passed on once the file is closed."""
-        self._owner = None
-        self._lock.release()
-        if self._pending_close is not None and not self._closed:
-            self.close(self._pending_close)
-        if self._closed and self._guarded:
-            self._guarded = False
-            _unregister(self)
-        pending, self._pending_signal = self._pending_signal, None
-        if pending is not None and self._closed:
-            _pass_on(*pending)
-
-    # ------------------------------------------------------------------ channels
     def _channel(self, role: str, key: Key, t: torch.Tensor) -> _Channel:
         shape = tuple(int(s) for s in t.shape[2:])
         ch = self._channels.get((role, key))
@@ -373,9 +362,9 @@ class Recorder:
                 raise ShapeMismatchError(f"key {key}: written {list(shape)} {t.dtype}, the channel was registered "
                                          f"as {list(ch.shape)} {ch.dtype}", path=self.path, channel=ch.topic)
             return ch
-        kind, topic, mr = wire_kind(t.dtype), key_topic(key, role), self.multirate.get(key)
-        step_bytes = int(np.prod(shape, dtype=np.int64)) * kind.wire.itemsize
-        axis, n, msg_shape, offsets, extra = None, 0, shape, (0,), {}
+        (schema, wire), topic, mr = wire_schema(t.dtype), key_topic(key, role), self.multirate.get(key)
+        step_bytes = int(np.prod(shape, dtype=np.int64)) * wire.itemsize
+        axis, n, msg_shape, offsets, extra = None, 1, shape, (0,), {}
         if mr is not None:
             if not -len(shape) <= mr.axis < len(shape):
                 raise ShapeMismatchError(f"multirate key {'/'.join(key)}: axis {mr.axis} is past the key's rank "
@@ -385,11 +374,10 @@ class Recorder:
             first = -(n - 1) if mr.align == "end" else 0
             offsets = tuple(int(round((first + j) / mr.rate_hz * 1e9)) for j in range(n))
             extra = dict(sample_axis=axis, rate_hz=mr.rate_hz)
-        msg_bytes = step_bytes // max(n, 1)
-        head = tensor_head(msg_shape, msg_bytes)
-        heads = tuple(sample_field(j) + head for j in range(n)) if n else (head,)
-        logger = self._sink.channel(topic, kind.schema, channel_metadata(key, role, t.dtype, shape, **extra))
-        ch = _Channel(key, role, topic, t.dtype, shape, n, axis, step_bytes, msg_bytes, heads, offsets, logger)
+        head = tensor_head(msg_shape, step_bytes // max(n, 1))
+        heads = tuple(sample_field(j) + head for j in range(n)) if mr is not None else (head,)
+        logger = self._sink.channel(topic, schema, channel_metadata(key, role, t.dtype, shape, **extra))
+        ch = _Channel(key, role, topic, t.dtype, shape, axis, step_bytes, step_bytes // max(n, 1), heads, offsets, logger)
         self._channels[(role, key)] = ch
         return ch
 
@@ -425,13 +413,10 @@ class Recorder:
 
     def write(self, td: TensorDictBase) -> None:
         """Record ``td`` (batch ``[]``, ``[T]``, ``[N, T]`` or more); see the module docstring."""
-        self._acquire()
-        try:
+        with self._locked():
             self._write(td)
             if self.flush_s is not None and time.monotonic() - self._flushed_at >= self.flush_s:
                 self._flush()
-        finally:
-            self._release()
 
     def _write(self, td: TensorDictBase) -> None:
         self._check_open()
@@ -447,16 +432,13 @@ class Recorder:
         plan = [("state", k, root[k], nxt.get(k)) for k in root if not has_next or k in nxt] + \
                [("root", k, root[k], None) for k in root if has_next and k not in nxt] + \
                [("next", k, None, nxt[k]) for k in nxt if k not in root]
-        groups: dict[str, list] = {"state": [], "root": [], "next": []}
+        groups: dict[str, list] = {"state": [], "root": [], "next": []}  # role -> (channel, root, next) bytes
         for role, key, rt, nt in plan:
             ch = self._channel(role, key, rt if rt is not None else nt)
             if role == "state" and nt is not None and (nt.shape != rt.shape or nt.dtype != rt.dtype):
                 raise ShapeMismatchError(f"key {key}: root {list(rt.shape)} {rt.dtype} but next "
                                          f"{list(nt.shape)} {nt.dtype}", path=self.path, channel=ch.topic)
-            arrs = [None if t is None else to_wire(t) for t in (rt, nt)]
-            if ch.axis is not None:  # samples first, so each sample's message is contiguous
-                arrs = [None if a is None else np.ascontiguousarray(np.moveaxis(a, 2 + ch.axis, 2)) for a in arrs]
-            groups[role].append((ch, *[None if a is None else a.reshape(n_rows, n_steps, -1) for a in arrs]))
+            groups[role].append((ch, *[None if t is None else self._wire_bytes(ch, t, n_rows, n_steps) for t in (rt, nt)]))
         signature = tuple(sorted(c.topic for g in groups.values() for c, _, _ in g))
         times = [self._seconds_ns(d.get(self.time_key) if self.time_key else None, n_rows, n_steps)
                  for d in (root, nxt)]
@@ -468,7 +450,14 @@ class Recorder:
         traj = None if traj is None else traj.reshape(n_rows, n_steps, -1)[..., 0].numpy()
         for row in range(n_rows):
             self._write_row(row, mode, groups, signature, times, done, traj, n_steps)
-        self.stats.writes += 1
+
+    @staticmethod
+    def _wire_bytes(ch: _Channel, t: torch.Tensor, n_rows: int, n_steps: int) -> np.ndarray:
+        """``[N, T, step_bytes]`` uint8: each step's wire bytes, multi-rate samples first (one message each)."""
+        a = to_wire(t)
+        if ch.axis is not None:
+            a = np.ascontiguousarray(np.moveaxis(a, 2 + ch.axis, 2))
+        return a.reshape(n_rows, n_steps, -1).view(np.uint8)
 
     def _seconds_ns(self, t: torch.Tensor | None, n_rows: int, n_steps: int) -> np.ndarray | None:
         if t is None:
@@ -486,21 +475,23 @@ class Recorder:
             cut |= traj[row, 1:] != traj[row, :-1]
         if transitions:  # ... and (the lossless guard) a break in the chain of states
             for _, ra, na in groups["state"]:
-                cut |= ~(ra[row, 1:].view(np.uint8) == na[row, :-1].view(np.uint8)).all(-1)
+                cut |= (ra[row, 1:] != na[row, :-1]).any(-1)
         elif times[0] is not None:
             cut |= times[0][row, 1:] < times[0][row, :-1]
         bounds = [0, *(np.flatnonzero(cut) + 1).tolist(), n_steps]
         for a, b in zip(bounds[:-1], bounds[1:]):
-            cont = (a == 0 and stream.episode is not None and stream.signature == signature
-                    and stream.mode == mode and not stream.done
+            cont = (a == 0 and stream.episode is not None and stream.signature == signature and stream.mode == mode
                     and (traj is None or stream.traj is None or int(traj[row, 0]) == stream.traj))
             if cont and transitions:
-                cont = all(ra[row, 0].view(np.uint8).tobytes() == stream.carry.get(c.key) for c, ra, _ in groups["state"])
+                cont = all(ra[row, 0].tobytes() == stream.carry.get(c.key) for c, ra, _ in groups["state"])
             elif cont and times[0] is not None:
                 cont = stream.last_t_ns is None or int(times[0][row, 0]) >= stream.last_t_ns
-            self._write_segment(row, stream, cont, mode, groups, signature, times, traj, a, b)
+            t_ns = self._instant_times(times, row, a, b, transitions)
+            if not cont:
+                self._begin(row, stream, mode, signature, None if traj is None else int(traj[row, a]),
+                            times[0] is None and times[1] is None, int(t_ns[0]), groups)
+            self._write_segment(stream, cont and transitions, groups, t_ns, row, a, b)
             if done[row, b - 1]:
-                stream.done = True
                 self._end_episode(row, "done")
 
     def _instant_times(self, times, row: int, a: int, b: int, transitions: bool) -> np.ndarray:
@@ -513,71 +504,58 @@ class Recorder:
             return np.concatenate([nt[row, a:a + 1], nt[row, a:b]])
         return np.concatenate([rt[row, a:b], (nt if nt is not None else rt)[row, b - 1:b]])
 
-    def _write_segment(self, row, stream: _Stream, cont: bool, mode, groups, signature, times, traj,
-                       a: int, b: int) -> None:
-        transitions = mode == "transitions"
-        t_ns = self._instant_times(times, row, a, b, transitions)
-        if not cont:
-            if stream.episode is not None:
-                self._end_episode(row, "break")
-            wall = times[0] is None and times[1] is None
-            base = 0 if (wall or self.timeline == "absolute") else self._timeline_ns + self._gap_ns - int(t_ns[0])
-            stream.episode, stream.signature, stream.mode, stream.base_ns = self._next_episode, signature, mode, base
-            stream.step, stream.carry, stream.done = -1, {}, False
-            stream.traj = None if traj is None else int(traj[row, a])
-            self._next_episode += 1
-            self.stats.episodes += 1
-            log0 = base + int(t_ns[0])
-            if log0 + min((c.offsets_ns[0] for g in groups.values() for c, _, _ in g), default=0) < 0:
-                raise RecordingError(f"log_time {log0} ns is before the epoch (time key {self.time_key}, "
-                                     f"timeline={self.timeline!r}); use timeline='episodes'", path=self.path)
-            self._marker(log0, encode_episode(episode=stream.episode, event="begin", stream=row, base_ns=base,
-                                              topics=list(signature), mode=mode,
-                                              traj_id=-1 if stream.traj is None else stream.traj))
-        # instant j takes state values from root[a] (j = 0) or next[a + j - 1]; root-only from root[a + j];
-        # next-only from next[a + j - 1]. Instants mode: instant j is row a + j. A continued transition
-        # segment's instant 0 is the episode's last instant, already written.
-        n_inst = (b - a + 1) if transitions else (b - a)
-        first = 1 if (cont and transitions) else 0
-        s_base = stream.step if (cont and transitions) else stream.step + 1
-        st = [(c, memoryview(ra[row]).cast("B"), None if na is None else memoryview(na[row]).cast("B"))
-              for c, ra, na in groups["state"]]
-        ro = [(c, memoryview(ra[row]).cast("B")) for c, ra, _ in groups["root"]]
-        nx = [(c, memoryview(na[row]).cast("B")) for c, _, na in groups["next"]]
-        ep, base, stats = stream.episode, stream.base_ns, self.stats
-        n_msgs = n_bytes = 0
-        last = 0
-        for j in range(n_inst):
-            pre, t_log = step_prefix(ep, s_base + j), base + int(t_ns[j])
-            msgs = []
-            if j >= first:
-                if not transitions:
-                    msgs = [(c, rmv, a + j) for c, rmv, _ in st]
-                else:
-                    msgs = [(c, rmv, a) if j == 0 else (c, nmv, a + j - 1) for c, rmv, nmv in st]
-            if transitions:
-                if j < n_inst - 1:
-                    msgs.extend((c, mv, a + j) for c, mv in ro)
-                if j > 0:
-                    msgs.extend((c, mv, a + j - 1) for c, mv in nx)
-            for c, mv, i in msgs:
-                o, nb = i * c.step_bytes, c.msg_bytes
-                for s, (head, off) in enumerate(zip(c.heads, c.offsets_ns)):
-                    data = pre + head + mv[o + s * nb:o + (s + 1) * nb]
-                    c.log(data, t_log + off)
-                    n_bytes += len(data)
-                n_msgs += len(c.heads)
-                last = max(last, t_log + c.offsets_ns[-1])
-        stats.messages += n_msgs
-        stats.payload_bytes += n_bytes
+    def _begin(self, row: int, stream: _Stream, mode: str, signature, traj: int | None, wall: bool, t0_ns: int,
+               groups) -> None:
+        if stream.episode is not None:
+            self._end_episode(row, "break")
+        base = 0 if (wall or self.timeline == "absolute") else self._timeline_ns + self._gap_ns - int(t0_ns)
+        stream.episode, stream.signature, stream.mode, stream.base_ns = self._next_episode, signature, mode, base
+        stream.step, stream.carry, stream.traj = -1, {}, traj
+        self._next_episode += 1
+        self.stats.episodes += 1
+        log0 = base + int(t0_ns)
+        if log0 + min((c.offsets_ns[0] for g in groups.values() for c, _, _ in g), default=0) < 0:
+            raise RecordingError(f"log_time {log0} ns is before the epoch (time key {self.time_key}, "
+                                 f"timeline={self.timeline!r}); use timeline='episodes'", path=self.path)
+        self._marker(log0, Episode(episode=stream.episode, event="begin", stream=row, base_ns=base,
+                                   topics=list(signature), mode=mode, traj_id=-1 if traj is None else traj))
+
+    def _write_segment(self, stream: _Stream, cont: bool, groups, t_ns: np.ndarray, row: int, a: int, b: int) -> None:
+        """Steps ``a..b-1`` of ``row`` (instant log times ``t_ns``) into the stream's open episode (``cont``: it
+        continues a transition segment whose last instant, this one's instant 0, is written already)."""
+        transitions = stream.mode == "transitions"
+        # per channel: the bytes of the instants it is written at, from instant j0 on. States at every instant
+        # (root[a], then next[a..b-1]); root-only keys where a transition starts, next-only where it ends
+        if transitions:
+            plan = [(c, na[row, a:b], 1) if cont else (c, np.concatenate([ra[row, a:a + 1], na[row, a:b]]), 0)
+                    for c, ra, na in groups["state"]]
+            plan += [(c, ra[row, a:b], 0) for c, ra, _ in groups["root"]] + \
+                    [(c, na[row, a:b], 1) for c, _, na in groups["next"]]
+        else:
+            plan = [(c, ra[row, a:b], 0) for c, ra, _ in groups["state"]]
+        plan = [(c, memoryview(np.ascontiguousarray(v)).cast("B"), j0, len(v)) for c, v, j0 in plan]
+        s0, base, n_msgs, n_bytes, last = stream.step + 1 - cont, stream.base_ns, 0, 0, 0
+        for j in range(len(t_ns)):
+            pre, t_log = step_prefix(stream.episode, s0 + j), base + int(t_ns[j])
+            for c, mv, j0, n in plan:
+                if 0 <= j - j0 < n:
+                    o, nb = (j - j0) * c.step_bytes, c.msg_bytes
+                    for s, (head, off) in enumerate(zip(c.heads, c.offsets_ns)):
+                        data = pre + head + mv[o + s * nb:o + (s + 1) * nb]
+                        c.log(data, t_log + off)
+                        n_bytes += len(data)
+                    n_msgs += len(c.heads)
+                    last = max(last, t_log + c.offsets_ns[-1])
+        self.stats.messages += n_msgs
+        self.stats.payload_bytes += n_bytes
         stream.last_ns = max(stream.last_ns, base + int(t_ns[-1]))
         self._timeline_ns = max(self._timeline_ns, last, stream.last_ns)
-        stream.step = s_base + n_inst - 1
-        stream.last_t_ns = int(t_ns[-1])
+        stream.step, stream.last_t_ns = s0 + len(t_ns) - 1, int(t_ns[-1])
         if transitions:
-            stream.carry = {c.key: nmv[(b - 1) * c.step_bytes: b * c.step_bytes].tobytes() for c, _, nmv in st}
+            stream.carry = {c.key: mv[len(mv) - c.step_bytes:].tobytes() for c, mv, _, _ in plan[:len(groups["state"])]}
 
-    def _marker(self, log_ns: int, data: bytes) -> None:
+    def _marker(self, log_ns: int, event) -> None:
+        data = event.SerializeToString()
         self._episode_log(data, log_ns)
         self.stats.messages += 1
         self.stats.payload_bytes += len(data)
@@ -587,8 +565,8 @@ class Recorder:
         if stream is None or stream.episode is None:
             return
         steps = stream.step + (0 if stream.mode == "transitions" else 1)
-        self._marker(stream.last_ns, encode_episode(episode=stream.episode, event="end", stream=row, steps=steps,
-                                                    reason=reason, mode=stream.mode))
+        self._marker(stream.last_ns, Episode(episode=stream.episode, event="end", stream=row, steps=steps,
+                                             reason=reason, mode=stream.mode))
         # a metadata record closes the chunk: a finished episode is on disk before anything else happens
         self._sink.metadata(EPISODE_METADATA, {"episode": str(stream.episode), "steps": str(steps), "mode": stream.mode,
                                                "reason": reason, "stream": str(row), "end_ns": str(stream.last_ns)})
@@ -608,22 +586,16 @@ class Recorder:
 
     def end_episode(self, row: int | None = None) -> None:
         """End the open episode of batch row ``row`` (all rows: ``None``); the next write starts anew."""
-        self._acquire()
-        try:
+        with self._locked():
             self._check_open()
             for r in ([row] if row is not None else list(self._streams)):
                 self._end_episode(r, "explicit")
-        finally:
-            self._release()
 
     def flush(self) -> None:
         """Close the open chunk and hand it to the OS (what was written so far survives SIGKILL)."""
-        self._acquire()
-        try:
+        with self._locked():
             self._check_open()
             self._flush()
-        finally:
-            self._release()
 
     def close(self, reason: str = "closed") -> None:
         """End open episodes, write the summary (index, statistics) and close the file. Idempotent; waits
@@ -633,8 +605,7 @@ class Recorder:
         if self._owner == threading.get_ident():  # a signal handler interrupting our own write/close
             self._pending_close = reason
             return
-        self._acquire()
-        try:
+        with self._locked():
             if not self._closed:
                 try:
                     for r in list(self._streams):
@@ -643,8 +614,6 @@ class Recorder:
                     self._closed, self._pending_close = True, None
                     self._sink.close()
                     self.stats.messages_durable = self.stats.messages
-        finally:
-            self._release()
 
     @property
     def closed(self) -> bool:

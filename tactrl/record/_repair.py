@@ -9,17 +9,18 @@ from __future__ import annotations
 import json
 import math
 import warnings
-from collections import defaultdict
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from google.protobuf.message import DecodeError
+from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from ._errors import RecordingError
-from ._reader import ChannelInfo, ScanReport, check_summary, iter_episodes, scan
-from ._schema import EPISODE_METADATA, TensorView, decode_episode
+from ._reader import ScanReport, iter_episodes, scan
+from ._schema import EPISODE_METADATA, Episode
 
 
 @dataclass
@@ -41,14 +42,6 @@ class RecoveryReport:
         return asdict(self)
 
 
-def _events(msg, ch, begun: set, ended: set) -> None:
-    try:
-        ev = decode_episode(msg.data)
-        (begun if ev["event"] == "begin" else ended).add(ev["episode"])
-    except DecodeError:
-        pass
-
-
 def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 1024,
             compression: str = "zstd") -> RecoveryReport:
     """Rewrite every readable record of ``path`` (e.g. a file whose writer was killed) into a finished MCAP
@@ -64,45 +57,45 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
     report = ScanReport(path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_path.with_name(f".{out_path.name}.tmp")
-    schema_ids: dict[int, int] = {}
-    channel_ids: dict[int, int] = {}
-    schemas, pending, begun, ended = {}, {}, set(), set()
+    schemas, channels, sids, ids, events = {}, {}, {}, {}, {"begin": set(), "end": set()}
     comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
     try:
         with open(tmp, "wb") as fh:
             w = Writer(fh, chunk_size=chunk_size, compression=comp)
             w.start(profile="", library="tactrl recover")
 
-            def channel_id(old: int) -> int | None:
-                ch = pending.get(old)
-                if old not in channel_ids and ch is not None:
-                    if ch.schema_id and ch.schema_id not in schema_ids:
-                        s = schemas.get(ch.schema_id)
-                        if s is None:
-                            return None
-                        schema_ids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
-                    channel_ids[old] = w.register_channel(ch.topic, ch.message_encoding,
-                                                          schema_ids.get(ch.schema_id, 0), dict(ch.metadata))
-                return channel_ids.get(old)
+            def channel_id(old: int) -> int | None:  # registered on first use, with its schema
+                ch = channels.get(old)
+                if old not in ids and ch is not None and (not ch.schema_id or ch.schema_id in schemas):
+                    if ch.schema_id and ch.schema_id not in sids:
+                        s = schemas[ch.schema_id]
+                        sids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
+                    ids[old] = w.register_channel(ch.topic, ch.message_encoding, sids.get(ch.schema_id, 0),
+                                                  dict(ch.metadata))
+                return ids.get(old)
 
             n_msgs = 0
-            for kind, rec, *_ in scan(path, report):
-                if kind == "schema":
+            for rec, _ in scan(path, report):
+                if isinstance(rec, Schema):
                     schemas.setdefault(rec.id, rec)
-                elif kind == "channel":
-                    pending.setdefault(rec.id, rec)
-                elif kind == "message" and (cid := channel_id(rec.channel_id)) is not None:
-                    if pending[rec.channel_id].metadata.get("tactrl.role") == "episode":
-                        _events(rec, None, begun, ended)
+                elif isinstance(rec, Channel):
+                    channels.setdefault(rec.id, rec)
+                elif isinstance(rec, Message) and (cid := channel_id(rec.channel_id)) is not None:
+                    if channels[rec.channel_id].metadata.get("tactrl.role") == "episode":
+                        try:
+                            ev = Episode.FromString(rec.data)
+                            events.get(ev.event, set()).add(ev.episode)
+                        except DecodeError:
+                            pass
                     w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
                     n_msgs += 1
-                elif kind == "metadata":
+                elif isinstance(rec, Metadata):
                     w.add_metadata(rec.name, dict(rec.metadata))
-                elif kind == "attachment":
+                elif isinstance(rec, Attachment):
                     w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
             rep = RecoveryReport(str(path), str(out_path), report.complete, n_msgs, report.chunks,
-                                 len(report.bad_chunks), report.end_offset, report.lost_bytes, len(ended),
-                                 len(begun - ended))
+                                 len(report.bad_chunks), report.end_offset, report.lost_bytes, len(events["end"]),
+                                 len(events["begin"] - events["end"]))
             w.add_metadata("tactrl.recovery", {k: str(v) for k, v in rep.to_dict().items()}
                            | {"loss": json.dumps(report.loss_messages())})
             w.finish()
@@ -114,89 +107,48 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
 
 def inspect_recording(path: str | Path) -> dict[str, Any]:
     """Channels (topic, schema, dtype, shape, role, messages, rate), episodes, status and loss of a recording;
-    ``lost`` says in steps and seconds what ``McapDataset`` cannot read back."""
+    ``lost`` says in steps and seconds what ``McapDataset`` cannot read back. One read, as McapDataset's."""
     path = Path(path)
-    report = ScanReport(path)
-    _, report.summary_error = check_summary(path)
-    schemas, channels = {}, {}
-    counts: dict[int, int] = defaultdict(int)
-    last: dict[tuple[int, int], int] = {}
-    span: dict[int, list[int]] = defaultdict(lambda: [0, 0])  # intervals within episodes: count, total ns
-    t_min = t_max = None
-    begun, ended, metadata, attachments, info = set(), set(), [], [], {}
-    message_bytes = 0
-    for kind, rec, *_ in scan(path, report):
-        if kind == "schema":
-            schemas[rec.id] = rec
-        elif kind == "channel" and rec.id not in channels:
-            channels[rec.id] = ChannelInfo.build(rec, schemas.get(rec.schema_id))
-        elif kind == "message":
-            counts[rec.channel_id] += 1
-            message_bytes += len(rec.data) + 31  # as the record sits in a chunk, before compression
-            t_min = rec.log_time if t_min is None else min(t_min, rec.log_time)
-            t_max = rec.log_time if t_max is None else max(t_max, rec.log_time)
-            ch = channels.get(rec.channel_id)
-            if ch is None:
-                continue
-            if ch.role == "episode":
-                _events(rec, ch, begun, ended)
-                continue
-            try:
-                ep = TensorView.FromString(rec.data).episode if ch.known else 0
-            except DecodeError:
-                ep = 0
-            prev = last.get((rec.channel_id, ep))
-            if prev is not None and rec.log_time > prev:
-                span[rec.channel_id][0] += 1
-                span[rec.channel_id][1] += rec.log_time - prev
-            last[(rec.channel_id, ep)] = rec.log_time
-        elif kind == "metadata":
-            if rec.name == "tactrl":
-                info = dict(rec.metadata)
-            if rec.name != EPISODE_METADATA:
-                metadata.append(rec.name)
-        elif kind == "attachment":
-            attachments.append({"name": rec.name, "media_type": rec.media_type, "bytes": len(rec.data)})
-    rows = []
-    for cid, ch in sorted(channels.items()):
-        n_int, total = span[cid]
+    report = ScanReport(path, log_times={})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        kept = sum(e.length for e in iter_episodes(path, count_only=True, report=report))
+    rows, spans = [], []
+    for cid, ch in sorted(report.channels.items()):
+        t = np.frombuffer(report.log_times.get(cid, b""), dtype=np.int64)
+        gaps = np.diff(t)[np.diff(t) > 0]  # the median gap: robust to the gaps between episodes
+        spans += [(t.min(), t.max())] if len(t) else []
         rows.append({
             "id": cid, "topic": ch.topic, "schema": ch.schema_name, "encoding": ch.message_encoding,
             "role": ch.role or "?", "dtype": str(ch.dtype).removeprefix("torch.") if ch.dtype else "",
-            "shape": list(ch.shape), "message_shape": list(ch.msg_shape), "messages": counts.get(cid, 0),
-            "rate_hz": (n_int / (total / 1e9)) if total else None, "tactrl": ch.known})
-    lost, loss_lines = _loss(path, rows, info, message_bytes, report)
+            "shape": list(ch.shape), "message_shape": list(ch.msg_shape), "messages": len(t),
+            "rate_hz": 1e9 / float(np.median(gaps)) if len(gaps) and ch.role != "episode" else None,
+            "tactrl": ch.known})
+    info = next((dict(m.metadata) for m in reversed(report.metadata) if m.name == "tactrl"), {})
+    lost, loss_lines = _loss(path, rows, info, kept, report)
     return {
         "path": str(path), "bytes": report.size, "status": report.status, "complete": report.complete,
         "summary_ok": report.summary_error is None, "messages": report.messages, "chunks": report.chunks,
         "bad_chunks": len(report.bad_chunks), "readable_until": report.end_offset, "bytes_lost": report.lost_bytes,
-        "episodes": {"begun": len(begun), "ended": len(ended), "cut": len(begun - ended)},
-        "log_time_s": [None if t_min is None else t_min / 1e9, None if t_max is None else t_max / 1e9],
-        "channels": rows, "metadata": sorted(set(metadata)), "attachments": attachments, "lost": lost,
-        "loss": report.loss_messages() + loss_lines,
+        "episodes": {"begun": len(report.begun), "ended": len(report.ended), "cut": len(report.begun - report.ended)},
+        "log_time_s": [min(s[0] for s in spans) / 1e9, max(s[1] for s in spans) / 1e9] if spans else [None, None],
+        "channels": rows, "metadata": sorted({m.name for m in report.metadata if m.name != EPISODE_METADATA}),
+        "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)} for a in report.attachments],
+        "lost": lost, "loss": report.loss_messages() + loss_lines,
     }
 
 
-def _loss(path: Path, rows, info: dict, message_bytes: int, report: ScanReport) -> tuple[dict, list[str]]:
+def _loss(path: Path, rows, info: dict, kept: int, report: ScanReport) -> tuple[dict, list[str]]:
     """Steps and seconds lost as McapDataset sees them: steps dropped from damaged or cut-off episodes, and
     for an unfinished file a bound on what the open chunk held (its size over this file's bytes per step)."""
     rates = [r["rate_hz"] for r in rows if r["rate_hz"] and r["role"] == "state" and r["tactrl"]]
     dt = 1.0 / min(rates) if rates else math.nan
-    episodes = ScanReport(path)
-    kept = 0
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            kept = sum(e.length for e in iter_episodes(path, count_only=True, report=episodes))
-    except RecordingError:
-        pass
-    dropped = sum(max(seen - k, 0) for _, k, seen in episodes.dropped)
+    dropped = sum(max(seen - k, 0) for _, k, seen in report.dropped)
     lost = {"steps": dropped, "seconds": dropped * dt, "steps_readable": kept, "step_s": dt}
     lines = [f"{path}: episode {e}: McapDataset keeps {k} steps ({k * dt:.3g} s), drops {seen - k} "
-             f"({(seen - k) * dt:.3g} s)" for e, k, seen in episodes.dropped if seen > k or not report.complete]
-    steps_seen = kept + dropped
-    if not report.complete and steps_seen and info.get("chunk_size", "").isdigit():
-        per_step = message_bytes / max(steps_seen, 1)
+             f"({(seen - k) * dt:.3g} s)" for e, k, seen in report.dropped if seen > k or not report.complete]
+    if not report.complete and kept + dropped and info.get("chunk_size", "").isdigit():
+        per_step = report.message_bytes / (kept + dropped)
         bound = math.ceil(int(info["chunk_size"]) / per_step)
         lost.update(open_chunk_steps_max=bound, open_chunk_seconds_max=bound * dt)
         lines.append(f"{path}: the writer stopped with a chunk open: up to {bound} more steps ({bound * dt:.3g} s; "

@@ -20,106 +20,63 @@ field against < 1 µs), and at 100k messages/s that would be most of the recorde
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 
 import numpy as np
 import torch
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 
-ENCODING = "protobuf"
-EPISODE_SCHEMA = "tactrl.Episode"
-EPISODE_TOPIC = "/tactrl/episode"
-EPISODE_METADATA = "tactrl.episode"
+ENCODING, EPISODE_SCHEMA, EPISODE_TOPIC, EPISODE_METADATA = "protobuf", "tactrl.Episode", "/tactrl/episode", "tactrl.episode"
 _F = descriptor_pb2.FieldDescriptorProto
-
-
-@dataclass(frozen=True)
-class WireKind:
-    """How one torch dtype travels: protobuf element type, numpy wire dtype, schema name."""
-
-    schema: str
-    proto_type: int
-    wire: np.dtype
-
-
-_KINDS = {
-    "float": WireKind("tactrl.FloatTensor", _F.TYPE_FLOAT, np.dtype("<f4")),
-    "double": WireKind("tactrl.DoubleTensor", _F.TYPE_DOUBLE, np.dtype("<f8")),
-    "int32": WireKind("tactrl.Int32Tensor", _F.TYPE_SFIXED32, np.dtype("<i4")),
-    "uint32": WireKind("tactrl.UInt32Tensor", _F.TYPE_FIXED32, np.dtype("<u4")),
-    "int64": WireKind("tactrl.Int64Tensor", _F.TYPE_SFIXED64, np.dtype("<i8")),
-    "uint64": WireKind("tactrl.UInt64Tensor", _F.TYPE_FIXED64, np.dtype("<u8")),
-    "bool": WireKind("tactrl.BoolTensor", _F.TYPE_BOOL, np.dtype("u1")),  # packed varints 0/1: one byte each
-    "bytes": WireKind("tactrl.BytesTensor", _F.TYPE_BYTES, np.dtype("u1")),
-}
-# torch dtype name -> wire kind (narrow types widen losslessly; the reader narrows back exactly)
-_DTYPE_KIND = {
-    "float32": "float", "float16": "float", "bfloat16": "float", "float64": "double",
-    "int8": "int32", "int16": "int32", "int32": "int32", "uint16": "uint32", "uint32": "uint32",
-    "int64": "int64", "uint64": "uint64", "bool": "bool", "uint8": "bytes",
-}
-_SCHEMA_KIND = {k.schema: k for k in _KINDS.values()}
 _U64, _U32, _S64, _STR, _BYTES = _F.TYPE_UINT64, _F.TYPE_UINT32, _F.TYPE_SINT64, _F.TYPE_STRING, _F.TYPE_BYTES
-_EPISODE_FIELDS = [  # (name, type, repeated)
-    ("episode", _U64, False), ("event", _STR, False),      # "begin" | "end"
-    ("stream", _U64, False),                              # batch row the episode was written from
-    ("base_ns", _S64, False),                             # log_time = base_ns + round(t * 1e9)
-    ("steps", _U64, False),                               # end: transitions (or instants) written
-    ("channels", _U32, True),                             # begin: channel ids (files written before topics)
-    ("mode", _STR, False), ("reason", _STR, False),       # transitions | instants; done | break | closed | ...
-    ("traj_id", _S64, False),                             # ("collector","traj_ids") at the first step, or -1
-    ("topics", _STR, True),                               # begin: topics the episode writes
-]
+# schema tactrl.<Kind>Tensor -> (protobuf element type, numpy wire dtype)
+_KINDS = {"Float": (_F.TYPE_FLOAT, "<f4"), "Double": (_F.TYPE_DOUBLE, "<f8"), "Int32": (_F.TYPE_SFIXED32, "<i4"),
+          "UInt32": (_F.TYPE_FIXED32, "<u4"), "Int64": (_F.TYPE_SFIXED64, "<i8"), "UInt64": (_F.TYPE_FIXED64, "<u8"),
+          "Bool": (_F.TYPE_BOOL, "u1"),  # packed varints 0/1: one byte each
+          "Bytes": (_BYTES, "u1")}
+# torch dtype -> kind (narrow types widen losslessly; the reader narrows back exactly)
+_DTYPE_KIND = {"float32": "Float", "float16": "Float", "bfloat16": "Float", "float64": "Double", "int8": "Int32",
+               "int16": "Int32", "int32": "Int32", "uint16": "UInt32", "uint32": "UInt32", "int64": "Int64",
+               "uint64": "UInt64", "bool": "Bool", "uint8": "Bytes"}
+_HEAD = [("episode", _U64), ("step", _U64), ("sample", _U32)]
+_EPISODE = [("episode", _U64), ("event", _STR),       # "begin" | "end"
+            ("stream", _U64),                         # batch row the episode was written from
+            ("base_ns", _S64),                        # log_time = base_ns + round(t * 1e9)
+            ("steps", _U64),                          # end: transitions (or instants) written
+            ("channels", _U32, True),                 # begin: channel ids (files written before topics)
+            ("mode", _STR), ("reason", _STR),         # transitions | instants; done | break | closed | ...
+            ("traj_id", _S64),                        # ("collector","traj_ids") at the first step, or -1
+            ("topics", _STR, True)]                   # begin: topics the episode writes
 
 
-def _message(fp, name: str, fields) -> None:
-    m = fp.message_type.add(name=name)
-    for number, (fname, ftype, repeated) in enumerate(fields, start=1):
-        f = m.field.add(name=fname, number=number, type=ftype, json_name=fname,
-                        label=_F.LABEL_REPEATED if repeated else _F.LABEL_OPTIONAL)
-        if repeated and ftype not in (_STR, _BYTES):
-            f.options.packed = True
-
-
-def _file(name: str, view: bool) -> descriptor_pb2.FileDescriptorProto:
+def _file(name: str, messages: dict[str, list]) -> descriptor_pb2.FileDescriptorProto:
     fp = descriptor_pb2.FileDescriptorProto(name=name, package="tactrl", syntax="proto3")
-    head = [("episode", _U64, False), ("step", _U64, False), ("sample", _U32, False)]
-    if view:
-        _message(fp, "TensorView", head + [("shape", _BYTES, False), ("data", _BYTES, False)])
-        return fp
-    for kind in _KINDS.values():
-        data = ("data", kind.proto_type, kind.proto_type != _BYTES)
-        _message(fp, kind.schema.split(".")[-1], head + [("shape", _U32, True), data])
-    _message(fp, "Episode", _EPISODE_FIELDS)
+    for message, fields in messages.items():
+        m = fp.message_type.add(name=message)
+        for number, (fname, ftype, *repeated) in enumerate(fields, start=1):
+            f = m.field.add(name=fname, number=number, type=ftype, json_name=fname,
+                            label=_F.LABEL_REPEATED if repeated else _F.LABEL_OPTIONAL)
+            if repeated and ftype not in (_STR, _BYTES):
+                f.options.packed = True
     return fp
 
 
-_FILE = _file("tactrl/record.proto", view=False)
+_FILE = _file("tactrl/record.proto", {f"{kind}Tensor": _HEAD + [("shape", _U32, True), ("data", t, *[True] * (t != _BYTES))]
+                                      for kind, (t, _) in _KINDS.items()} | {"Episode": _EPISODE})
 SCHEMA_DATA = descriptor_pb2.FileDescriptorSet(file=[_FILE]).SerializeToString()  # every schema's data
 _POOL = descriptor_pool.DescriptorPool()
 _POOL.Add(_FILE)
-_POOL.Add(_file("tactrl/record_view.proto", view=True))
-Episode = message_factory.GetMessageClass(_POOL.FindMessageTypeByName(EPISODE_SCHEMA))
-TensorView = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("tactrl.TensorView"))
-_Shape = message_factory.GetMessageClass(_POOL.FindMessageTypeByName("tactrl.FloatTensor"))
-
-
-def encode_episode(**fields) -> bytes:
-    return Episode(**fields).SerializeToString()
-
-
-def decode_episode(buf: bytes) -> dict:
-    m = Episode.FromString(buf)
-    return {name: list(getattr(m, name)) if repeated else getattr(m, name) for name, _, repeated in _EPISODE_FIELDS}
+_POOL.Add(_file("tactrl/record_view.proto", {"TensorView": _HEAD + [("shape", _BYTES), ("data", _BYTES)]}))
+Episode, TensorView, _Float = (message_factory.GetMessageClass(_POOL.FindMessageTypeByName(f"tactrl.{n}"))
+                               for n in ("Episode", "TensorView", "FloatTensor"))
 
 
 def shape_bytes(shape: tuple[int, ...]) -> bytes:
     """The packed payload of ``shape`` as it appears in a tensor message (what ``TensorView.shape`` holds)."""
-    return TensorView.FromString(_Shape(shape=list(shape)).SerializeToString()).shape
+    return TensorView.FromString(_Float(shape=list(shape)).SerializeToString()).shape
 
 
 def parse_shape(payload: bytes) -> list[int]:
-    return list(_Shape.FromString(TensorView(shape=payload).SerializeToString()).shape)
+    return list(_Float.FromString(TensorView(shape=payload).SerializeToString()).shape)
 
 
 def tensor_head(shape: tuple[int, ...], nbytes: int) -> bytes:
@@ -136,28 +93,29 @@ def sample_field(sample: int) -> bytes:
     return TensorView(sample=sample).SerializeToString()
 
 
-def wire_kind(dtype: torch.dtype | str) -> WireKind:
-    name = dtype if isinstance(dtype, str) else str(dtype).removeprefix("torch.")
-    try:
-        return _KINDS[_DTYPE_KIND[name]]
-    except KeyError:
-        raise TypeError(f"dtype {name} cannot be recorded (supported: {sorted(_DTYPE_KIND)})") from None
+def wire_schema(dtype: torch.dtype) -> tuple[str, np.dtype]:
+    """(schema name, numpy wire dtype) of a torch dtype; ``TypeError`` for one that cannot be recorded."""
+    kind = _DTYPE_KIND.get(str(dtype).removeprefix("torch."))
+    if kind is None:
+        raise TypeError(f"dtype {dtype} cannot be recorded (supported: {sorted(_DTYPE_KIND)})")
+    return f"tactrl.{kind}Tensor", np.dtype(_KINDS[kind][1])
 
 
-def kind_of_schema(name: str) -> WireKind | None:
-    return _SCHEMA_KIND.get(name)
+def schema_wire(name: str) -> np.dtype | None:
+    """Numpy wire dtype of a tactrl tensor schema (None: not one)."""
+    kind = _KINDS.get(name.removeprefix("tactrl.").removesuffix("Tensor")) if name.startswith("tactrl.") else None
+    return None if kind is None else np.dtype(kind[1])
 
 
 def torch_dtype(name: str) -> torch.dtype:
-    dt = getattr(torch, name, None)
-    if not isinstance(dt, torch.dtype) or name not in _DTYPE_KIND:
+    if name not in _DTYPE_KIND:
         raise TypeError(f"unknown dtype {name!r}")
-    return dt
+    return getattr(torch, name)
 
 
 def to_wire(t: torch.Tensor) -> np.ndarray:
     """A contiguous little-endian numpy array in the wire dtype of ``t`` (same shape)."""
-    t, wire = t.detach().cpu().contiguous(), wire_kind(t.dtype).wire
+    t, wire = t.detach().cpu().contiguous(), wire_schema(t.dtype)[1]
     if t.dtype == torch.float16:  # numpy's half -> float keeps NaN payloads (torch's may not)
         return t.numpy().astype("<f4")
     if t.dtype == torch.bfloat16:  # bfloat16 is the top half of a float32: shift the bits
@@ -192,6 +150,5 @@ def channel_metadata(key: tuple[str, ...], role: str, dtype: torch.dtype, shape:
     meta = {"tactrl.key": json.dumps(list(key)), "tactrl.role": role,
             "tactrl.dtype": str(dtype).removeprefix("torch."), "tactrl.shape": json.dumps(list(shape))}
     if sample_axis is not None:
-        meta["tactrl.sample_axis"] = str(sample_axis)
-        meta["tactrl.rate_hz"] = repr(float(rate_hz))
+        meta |= {"tactrl.sample_axis": str(sample_axis), "tactrl.rate_hz": repr(float(rate_hz))}
     return meta

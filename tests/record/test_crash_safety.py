@@ -14,6 +14,7 @@ from pathlib import Path
 
 import pytest
 import torch
+from mcap.records import Message
 
 from tactrl.record import RecordingLossWarning, inspect_recording, iter_episodes, recover
 from tactrl.record._reader import ScanReport, scan
@@ -60,7 +61,7 @@ def test_sigkill_at_a_random_moment_loses_at_most_the_open_chunk(tmp_path, seed,
     out, (steps, messages, durable), rc = _run_and_signal(tmp_path, signal.SIGKILL, delay, signals=True)
     assert rc == -signal.SIGKILL
     report = ScanReport(out)
-    recovered = sum(1 for item in scan(out, report) if item[0] == "message")
+    recovered = sum(isinstance(rec, Message) for rec, _ in scan(out, report))
     assert not report.complete
     # everything in a closed chunk when the child last reported is back ...
     assert recovered >= durable, (recovered, durable)

@@ -11,7 +11,7 @@ from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 
 from tactrl.record import Recorder, inspect_recording, iter_episodes, read_meta
-from tactrl.record._schema import EPISODE_TOPIC, decode_episode
+from tactrl.record._schema import EPISODE_TOPIC, Episode
 
 from .conftest import assert_bit_exact, make_episodes, raw_messages
 
@@ -43,9 +43,9 @@ def test_log_times_follow_the_time_key_on_an_episode_timeline(tmp_path):
     begins = {}
     with open(tmp_path / "r.mcap", "rb") as f:
         for _, ch, m in make_reader(f).iter_messages(topics=[EPISODE_TOPIC], log_time_order=False):
-            ev = decode_episode(m.data)
-            if ev["event"] == "begin":
-                begins[ev["episode"]] = ev["base_ns"]
+            ev = Episode.FromString(m.data)
+            if ev.event == "begin":
+                begins[ev.episode] = ev.base_ns
     # episode 0 starts 1 s into the timeline; episode 1 starts 1 s after episode 0's last message
     assert begins[0] == 1_000_000_000
     assert begins[1] == begins[0] + round(9 * 0.01 * 1e9) + 1_000_000_000
