@@ -1,14 +1,11 @@
 """Reading recordings back: one walk over mcap's ``StreamReader`` that keeps every intact chunk.
 
-mcap's seeking reader (``make_reader``) raises at the first chunk whose CRC fails and cannot read a file
-without a footer, and mcap checks no summary CRC, so a killed writer's file, a flipped bit or a damaged
-summary (whose channel copies could name the wrong key) would be lost or misread through it. :func:`scan`
-walks the file with mcap's ``StreamReader`` (chunks whole), decodes each chunk with mcap's
-``breakup_chunk`` (skipping a bad one with a warning) and stops at a cut keeping every record before it;
-chunks outside a time window are skipped undecompressed by their own time bounds. Measured on an 8 MB
-cable recording it reads faster than ``make_reader(...).iter_messages`` (0.6 s against 1.4 s). Finished
-files still give their channels from the summary, when its CRC checks out, and ``read_meta`` reads
-metadata and attachments through mcap's index.
+mcap's seeking reader (``make_reader``) raises at the first chunk whose CRC fails, cannot read a file
+without a footer, and checks no summary CRC. So :func:`scan` walks the file with mcap's ``StreamReader``
+(chunks whole), decodes each chunk with mcap's ``breakup_chunk`` (a bad one is skipped with a warning),
+stops at a cut keeping every record before it, and skips chunks outside a time window undecompressed. On
+an 8 MB cable recording it reads twice as fast as ``make_reader(...).iter_messages``. A summary whose CRC
+checks out gives the channels up front; ``read_meta`` reads a finished file's metadata through mcap's index.
 """
 
 from __future__ import annotations
@@ -19,7 +16,6 @@ import struct
 import warnings
 import zlib
 from array import array
-from collections import Counter
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -51,17 +47,13 @@ _READ_ERRORS = (McapError, struct.error, ValueError, EOFError, UnicodeDecodeErro
 def recording_files(paths: str | Path | Iterable[str | Path]) -> list[Path]:
     """A file, a folder (its ``*.mcap``, recursively, sorted) or a list of either -> files."""
     out: list[Path] = []
-    for item in [paths] if isinstance(paths, (str, Path)) else list(paths):
-        p = Path(item)
-        if p.is_dir():
-            found = sorted(p.rglob("*.mcap"))
-            if not found:
-                raise RecordingError("folder holds no .mcap recordings", path=p)
-            out.extend(found)
-        elif p.is_file():
-            out.append(p)
-        else:
+    for p in map(Path, [paths] if isinstance(paths, (str, Path)) else paths):
+        if not p.exists():
             raise RecordingError("no such recording", path=p)
+        found = sorted(p.rglob("*.mcap")) if p.is_dir() else [p]
+        if not found:
+            raise RecordingError("folder holds no .mcap recordings", path=p)
+        out += found
     return out
 
 
@@ -92,12 +84,11 @@ class ChannelInfo:
         if schema is not None and schema.name == EPISODE_SCHEMA:
             info.known, info.role = True, "episode"
             return info
-        wire = schema_wire(schema.name) if schema is not None else None
+        meta, wire = channel.metadata, schema_wire(schema.name) if schema else None
         if wire is None or channel.message_encoding != ENCODING or schema.encoding != ENCODING:
-            info.why_unknown = (f"schema {schema.name!r} ({schema.encoding})" if schema is not None
-                                else "no schema") + f", message encoding {channel.message_encoding!r}"
+            info.why_unknown = ((f"schema {schema.name!r} ({schema.encoding})" if schema else "no schema")
+                                + f", message encoding {channel.message_encoding!r}")
             return info
-        meta = channel.metadata
         try:
             info.key, info.role = tuple(json.loads(meta["tactrl.key"])), meta["tactrl.role"]
             info.dtype = torch_dtype(meta["tactrl.dtype"])
@@ -127,9 +118,8 @@ class BadChunk(NamedTuple):
 
 @dataclass
 class ScanReport:
-    """What a read found: whether the file was finished, where reading stopped, what was lost, and what the
-    data section holds (channels, metadata, attachments, episode markers; ``log_times`` per channel id where
-    asked for with ``log_times={}``)."""
+    """What a read found: whether the file was finished, where reading stopped, what was lost, and the data
+    section's schemas, channels, metadata and attachments (``log_times`` per channel: ask with ``{}``)."""
 
     path: Path
     size: int = 0
@@ -141,11 +131,11 @@ class ScanReport:
     bad_chunks: list[BadChunk] = field(default_factory=list)
     summary_error: str | None = None  # the summary section failed its CRC: the data section was read instead
     dropped: list[tuple[int, int, int]] = field(default_factory=list)  # (episode, steps kept, steps seen)
-    channels: dict[int, ChannelInfo] = field(default_factory=dict)
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
     metadata: list[Metadata] = field(default_factory=list)
     attachments: list[Attachment] = field(default_factory=list)
-    begun: set[int] = field(default_factory=set)
-    ended: set[int] = field(default_factory=set)
+    episodes: dict[str, set[int]] = field(default_factory=lambda: {"begin": set(), "end": set()})
     log_times: dict[int, array] | None = None
     message_bytes: int = 0           # with ``log_times``: message records' bytes, as in a chunk before compression
 
@@ -170,15 +160,13 @@ class ScanReport:
 
 def check_summary(path: Path) -> tuple[Any, str | None]:
     """``(summary, None)`` of a finished file whose summary CRC matches (``summary`` None if it has none);
-    ``(None, why)`` where the summary's CRC does not match or the footer is unreadable (mcap checks neither)."""
+    ``(None, why)`` where the summary's CRC does not match or the footer is unreadable."""
     try:
         with open(path, "rb") as f:
             size = os.fstat(f.fileno()).st_size
-            if size < 2 * len(_MAGIC) + 29:
-                return None, None
-            f.seek(size - 37)
+            f.seek(max(size - 37, 0))
             tail = f.read(37)
-            if tail[-8:] != _MAGIC or tail[0] != 0x02:
+            if size < 2 * len(_MAGIC) + 29 or tail[-8:] != _MAGIC or tail[0] != 0x02:
                 return None, None
             start, _, crc = struct.unpack_from("<QQI", tail, 9)
             if start == 0:
@@ -194,10 +182,10 @@ def check_summary(path: Path) -> tuple[Any, str | None]:
 
 def scan(path: str | Path, report: ScanReport | None = None, *, validate_crcs: bool = True,
          start_ns: int | None = None, end_ns: int | None = None, strict: bool = False,
-         decode_chunks: bool = True) -> Iterator[tuple[Any, int]]:
-    """``(record, offset)`` for the data section's Schema, Channel, Message, Metadata and Attachment records in
-    file order (``offset``: the record's byte offset, a chunk's for what it holds). A cut ends the scan and a
-    bad chunk is skipped, both noted in ``report``; ``strict`` raises."""
+         decode_chunks: bool = True) -> Iterator[tuple[Message, int]]:
+    """``(message, offset)`` in file order (``offset``: of its record, or of the chunk holding it); the data
+    section's schemas, channels, metadata and attachments go to ``report``. A cut ends the scan and a bad
+    chunk is skipped, both noted in ``report``; ``strict`` raises."""
     path = Path(path)
     report = report if report is not None else ScanReport(path)
     with open(path, "rb") as f:
@@ -226,12 +214,14 @@ def scan(path: str | Path, report: ScanReport | None = None, *, validate_crcs: b
                 break
             start, pos = pos, f.tell()
             report.end_offset = pos
+            inner = [rec]
             if isinstance(rec, Chunk):
                 if ((start_ns is not None and rec.message_end_time < start_ns) or not decode_chunks
                         or (end_ns is not None and rec.message_start_time >= end_ns)):
                     continue
                 try:
                     inner = breakup_chunk(rec, validate_crc=validate_crcs)
+                    report.chunks += 1
                 except Exception as err:  # CRCValidationError, a zstd/lz4 error, a malformed record inside
                     if strict:
                         raise CorruptChunkError(f"chunk skipped: {err or type(err).__name__}", path=path,
@@ -239,17 +229,18 @@ def scan(path: str | Path, report: ScanReport | None = None, *, validate_crcs: b
                     report.bad_chunks.append(BadChunk(start, str(err) or type(err).__name__, len(rec.data),
                                                       rec.message_start_time, rec.message_end_time))
                     continue
-                report.chunks += 1
-                for r in inner:
-                    report.messages += isinstance(r, Message)
+            in_summary |= isinstance(rec, DataEnd)  # the summary's copies of schemas and channels are not read
+            report.complete |= isinstance(rec, Footer)
+            for r in inner:
+                if isinstance(r, Message):
+                    report.messages += 1
                     yield r, start
-            elif isinstance(rec, DataEnd):
-                in_summary = True  # the summary's copies of schemas and channels are not read here
-            elif isinstance(rec, Footer):
-                report.complete = True
-            elif isinstance(rec, (Message, Metadata, Attachment)) or not in_summary and isinstance(rec, (Schema, Channel)):
-                report.messages += isinstance(rec, Message)
-                yield rec, start
+                elif isinstance(r, (Schema, Channel)) and not in_summary:
+                    (report.schemas if isinstance(r, Schema) else report.channels).setdefault(r.id, r)
+                elif isinstance(r, Metadata):
+                    report.metadata.append(r)
+                elif isinstance(r, Attachment):
+                    report.attachments.append(r)
         if not report.complete and report.error is None:
             report.error = f"the file ends after byte {pos} without a footer"
 
@@ -271,32 +262,31 @@ class EpisodeData:
     roles: dict[Key, tuple[str, str]] = field(default_factory=dict)  # key -> (role, topic)
 
 
-@dataclass
-class _EpBuf:
-    id: int
-    begin: Any = None                # the Episode messages
-    end: Any = None
-    data: dict[int, dict[int, bytes | None]] = field(default_factory=dict)  # channel -> step * n + sample -> data
-    dups: Counter = field(default_factory=Counter)
-
-
 class _Assembler:
-    """Messages -> episodes: every instant of every channel an episode writes, or the intact pieces."""
+    """Messages -> episodes: every instant of every channel an episode writes, or the intact pieces.
+    ``open[episode]``: ``[begin, end, {channel: {step * samples + sample: data}}, duplicates]``."""
 
-    def __init__(self, path: Path, report: ScanReport, want: set[str] | None, window, count_only: bool,
-                 strict: bool) -> None:
-        self.path, self.report, self.channels, self.want, self.window = path, report, report.channels, want, window
+    def __init__(self, path: Path, report: ScanReport, summary, want: set[str] | None, window,
+                 count_only: bool, strict: bool) -> None:
+        self.path, self.report, self.want, self.window = path, report, want, window
         self.count_only, self.strict, self.time_filtered = count_only, strict, window != (None, None)
-        self.open: dict[int, _EpBuf] = {}
-        self.ep_meta: dict[int, dict[str, str]] = {}
+        # a summary that passed its CRC gives every channel up front (a damaged chunk may hold its definition)
+        self.channels = {c.id: ChannelInfo.build(c, summary.schemas.get(c.schema_id))
+                         for c in (summary.channels.values() if summary else ())}
+        self.open: dict[int, list] = {}
         self.warned: set[int] = set()
         self.orphans = 0
+
+    def info(self, cid: int) -> ChannelInfo | None:
+        if cid not in self.channels and (c := self.report.channels.get(cid)) is not None:
+            self.channels[cid] = ChannelInfo.build(c, self.report.schemas.get(c.schema_id))
+        return self.channels.get(cid)
 
     def _wanted(self, ch: ChannelInfo) -> bool:
         return self.want is None or ch.topic in self.want
 
     def message(self, msg: Message, offset: int) -> list[EpisodeData]:
-        ch = self.channels.get(msg.channel_id)
+        ch = self.info(msg.channel_id)
         if ch is None:
             self.orphans += 1
             return []
@@ -306,14 +296,9 @@ class _Assembler:
             except DecodeError as err:
                 raise RecordingError(f"undecodable episode marker: {err}", path=self.path, channel=ch.topic,
                                      offset=offset) from err
-            buf = self.open.setdefault(ev.episode, _EpBuf(ev.episode))
-            if ev.event == "begin":
-                buf.begin = ev
-                self.report.begun.add(ev.episode)
-                return []
-            buf.end = ev
-            self.report.ended.add(ev.episode)
-            return self.finalize(self.open.pop(ev.episode))
+            self.report.episodes.setdefault(ev.event, set()).add(ev.episode)
+            self.open.setdefault(ev.episode, [None, None, {}, 0])[ev.event == "end"] = ev
+            return self.finalize(ev.episode) if ev.event == "end" else []
         lo, hi = self.window
         if (lo is not None and msg.log_time < lo) or (hi is not None and msg.log_time >= hi) or not self._wanted(ch):
             return []
@@ -331,99 +316,84 @@ class _Assembler:
         except DecodeError as err:
             raise ShapeMismatchError(f"undecodable message (log time {msg.log_time}): {err}", path=self.path,
                                      channel=ch.topic, offset=offset) from err
-        if (v.shape != ch.shape_bytes or len(v.data) != ch.msg_nbytes or
-                (v.sample >= ch.samples if ch.samples else v.sample)):
+        if v.shape != ch.shape_bytes or len(v.data) != ch.msg_nbytes or v.sample >= max(ch.samples, 1):
             raise ShapeMismatchError(
                 f"message (log time {msg.log_time}) has shape {parse_shape(v.shape)}, {len(v.data)} data bytes, "
                 f"sample {v.sample}; the channel's schema says shape {list(ch.msg_shape)}, {ch.msg_nbytes} bytes"
                 + (f", {ch.samples} samples" if ch.samples else ""), path=self.path, channel=ch.topic, offset=offset)
-        buf = self.open.get(v.episode) or self.open.setdefault(v.episode, _EpBuf(v.episode))
-        d, k = buf.data.setdefault(ch.id, {}), v.step * max(ch.samples, 1) + v.sample
-        if k in d:
-            buf.dups[ch.id] += 1
-        else:
-            d[k] = None if self.count_only else v.data
+        ep = self.open.setdefault(v.episode, [None, None, {}, 0])
+        d, k = ep[2].setdefault(ch.id, {}), v.step * max(ch.samples, 1) + v.sample
+        ep[3] += k in d
+        d.setdefault(k, None if self.count_only else v.data)
         return []
 
     def finish(self) -> list[EpisodeData]:
-        out = [e for ep in sorted(self.open) for e in self.finalize(self.open[ep])]
-        self.open.clear()
-        return out
+        return [e for ep in sorted(self.open) for e in self.finalize(ep)]
 
-    def finalize(self, buf: _EpBuf) -> list[EpisodeData]:
-        meta, begin, end, chans = self.ep_meta.get(buf.id, {}), buf.begin, buf.end, self.channels
+    def finalize(self, episode: int) -> list[EpisodeData]:
+        begin, end, data, dups = self.open.pop(episode)
+        meta = {} if end is not None else next((m.metadata for m in self.report.metadata if m.name == EPISODE_METADATA
+                                                and m.metadata.get("episode") == str(episode)), {})
+        chans = {c: self.channels[c] for c in sorted(data)}
         mode = (begin.mode if begin else "") or (end.mode if end else "") or meta.get("mode") or \
-            ("transitions" if {chans[c].role for c in buf.data} & {"root", "next"} else "instants")
+            ("transitions" if {c.role for c in chans.values()} & {"root", "next"} else "instants")
         if begin is not None:
-            by_topic = {c.topic: c.id for c in chans.values()}
+            by_topic = {c.topic: c.id for c in (*self.channels.values(), *self.report.channels.values())}
             ids = [by_topic.get(t) for t in begin.topics] if begin.topics else list(begin.channels)
-            expected = [c for c in ids if c in chans and chans[c].known and self._wanted(chans[c])]
-        else:
-            expected = sorted(buf.data)
+            chans = {c: self.info(c) for c in ids if self.info(c) is not None}
+            chans = {c: ch for c, ch in chans.items() if ch.known and self._wanted(ch)}
         want_steps = end.steps if end is not None else (int(meta["steps"]) if "steps" in meta else None)
-        reason = (end.reason if end is not None else "") or meta.get("reason", "")
-        if not expected:
+        if dups:
+            self._warn(episode, f"{dups} duplicate messages ignored")
+        if not chans:
             if want_steps and not self.time_filtered:
-                self._warn(buf, f"all {want_steps} steps lost (no messages of its channels were readable)")
-                self.report.dropped.append((buf.id, 0, want_steps))
+                self._warn(episode, f"all {want_steps} steps lost (no messages of its channels were readable)")
+                self.report.dropped.append((episode, 0, want_steps))
             return []
-        full = {}  # channel -> per step: every sample of it is here
-        for c in expected:
-            d, n = buf.data.get(c, {}), max(chans[c].samples, 1)
-            full[c] = np.bincount(np.fromiter(d, np.int64, len(d)) // n) == n
-            if buf.dups[c]:
-                self._warn(buf, f"{buf.dups[c]} duplicate messages on {chans[c].topic} ignored")
-        seen = max(max(len(f) for f in full.values()) - (mode == "transitions"), 0)
-        n_steps = max(seen, want_steps or 0)
-
-        def has(c: int, lo: int) -> np.ndarray:  # steps lo .. lo + n_steps - 1 complete on channel c
-            return np.concatenate([full[c], np.zeros(max(lo + n_steps - len(full[c]), 0), bool)])[lo:lo + n_steps]
-
-        ok = np.ones(n_steps, dtype=bool)
-        for c in expected:
-            role = chans[c].role
-            if mode == "instants" or role in ("root", "state"):
-                ok &= has(c, 0)
-            if mode == "transitions" and role in ("state", "next"):
-                ok &= has(c, 1)
+        full = {c: np.bincount(np.fromiter(data.get(c, ()), np.int64) // max(ch.samples, 1)) == max(ch.samples, 1)
+                for c, ch in chans.items()}  # per channel and step: every sample of it is here
+        seen = max(max(map(len, full.values())) - (mode == "transitions"), 0)
+        n = max(seen, want_steps or 0)
+        ok = np.ones(n, dtype=bool)
+        for c, ch in chans.items():  # step k needs instant k of root and state channels, k + 1 of state and next
+            for lo in [0] if mode == "instants" else {"root": [0], "state": [0, 1], "next": [1]}[ch.role]:
+                ok &= np.concatenate([full[c], np.zeros(max(lo + n - len(full[c]), 0), bool)])[lo:lo + n]
         edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
         runs = list(zip(edges[::2].tolist(), edges[1::2].tolist()))
         kept = sum(b - a for a, b in runs)
-        complete = end is not None and kept == n_steps and len(runs) <= 1
+        complete = end is not None and kept == n and len(runs) <= 1
         if not self.time_filtered and not complete:
             unit = "transitions" if mode == "transitions" else "steps"
-            self.report.dropped.append((buf.id, kept, n_steps if end is not None else max(seen, kept)))
-            self._warn(buf, f"no end marker (the recording was cut off): kept {kept} {unit} in {len(runs)} intact "
-                            "piece(s)" if end is None else
-                       f"kept {kept} of {n_steps} {unit} in {len(runs)} intact piece(s); {n_steps - kept} lost")
-        roles = {chans[c].key: (chans[c].role, chans[c].topic) for c in expected}
-        traj = begin.traj_id if begin is not None else -1
-        return [EpisodeData(self.path, buf.id, piece, None if self.count_only else self._build(buf, expected, mode, a, b),
-                            b - a, complete, reason, traj, mode, roles) for piece, (a, b) in enumerate(runs)]
+            self.report.dropped.append((episode, kept, n if end is not None else max(seen, kept)))
+            self._warn(episode, f"no end marker (the recording was cut off): kept {kept} {unit} in {len(runs)} intact "
+                                "piece(s)" if end is None else
+                       f"kept {kept} of {n} {unit} in {len(runs)} intact piece(s); {n - kept} lost")
+        return [EpisodeData(self.path, episode, piece, None if self.count_only else self._build(data, chans, mode, a, b),
+                            b - a, complete, (end.reason if end else "") or meta.get("reason", ""),
+                            begin.traj_id if begin else -1, mode, {ch.key: (ch.role, ch.topic) for ch in chans.values()})
+                for piece, (a, b) in enumerate(runs)]
 
-    def _warn(self, buf: _EpBuf, what: str) -> None:
-        warnings.warn(RecordingLossWarning(f"{self.path}: episode {buf.id}: {what}"), stacklevel=5)
+    def _warn(self, episode: int, what: str) -> None:
+        warnings.warn(RecordingLossWarning(f"{self.path}: episode {episode}: {what}"), stacklevel=5)
 
-    def _values(self, buf: _EpBuf, c: int, lo: int, hi: int) -> torch.Tensor:
-        ch, d = self.channels[c], buf.data[c]
-        n = max(ch.samples, 1)
-        arr = np.frombuffer(bytearray().join(d[k] for k in range(lo * n, hi * n)), dtype=ch.wire)  # writable
-        if ch.samples:
-            arr = np.moveaxis(arr.reshape(hi - lo, n, *ch.msg_shape), 1, 1 + ch.axis)
-        return from_wire(np.ascontiguousarray(arr.reshape(hi - lo, *ch.shape)), ch.dtype)
+    def _build(self, data, chans: dict[int, ChannelInfo], mode: str, a: int, b: int) -> TensorDict:
+        def values(c: int, ch: ChannelInfo, lo: int, hi: int) -> torch.Tensor:
+            n = max(ch.samples, 1)
+            arr = np.frombuffer(bytearray().join(data[c][k] for k in range(lo * n, hi * n)), dtype=ch.wire)  # writable
+            if ch.samples:
+                arr = np.moveaxis(arr.reshape(hi - lo, n, *ch.msg_shape), 1, 1 + ch.axis)
+            return from_wire(np.ascontiguousarray(arr.reshape(hi - lo, *ch.shape)), ch.dtype)
 
-    def _build(self, buf: _EpBuf, expected: list[int], mode: str, a: int, b: int) -> TensorDict:
         td = TensorDict({}, batch_size=[b - a])
-        for c in expected:
-            ch = self.channels[c]
+        for c, ch in chans.items():
             if mode == "instants" or ch.role == "root":
-                td.set(ch.key, self._values(buf, c, a, b))
+                td.set(ch.key, values(c, ch, a, b))
             elif ch.role == "state":
-                v = self._values(buf, c, a, b + 1)
+                v = values(c, ch, a, b + 1)
                 td.set(ch.key, v[:-1])
                 td.set(("next", *ch.key), v[1:].clone())
             else:
-                td.set(("next", *ch.key), self._values(buf, c, a + 1, b + 1))
+                td.set(("next", *ch.key), values(c, ch, a + 1, b + 1))
         return td
 
 
@@ -449,56 +419,37 @@ def iter_episodes(paths: str | Path | Iterable[str | Path], *, topics: Iterable[
     want = None if topics is None else {(t if t.startswith("/") else "/" + t) if isinstance(t, str) else
                                         "/" + "/".join(t) for t in topics}
     for path in recording_files(paths):
-        yield from _iter_file(path, want, window, strict, validate_crcs, count_only,
-                              report if report is not None else ScanReport(path))
+        rep = report if report is not None else ScanReport(path)
+        summary, rep.summary_error = check_summary(path)
+        if rep.summary_error and strict:
+            raise RecordingError(rep.summary_error, path=path)
+        asm = _Assembler(path, rep, summary, want, window, count_only, strict)
+        if summary is not None:
+            _check_topics(path, asm, want)
+        for msg, offset in scan(path, rep, validate_crcs=validate_crcs, start_ns=window[0], end_ns=window[1],
+                                strict=strict):
+            if rep.log_times is not None:
+                rep.log_times.setdefault(msg.channel_id, array("q")).append(msg.log_time)
+                rep.message_bytes += len(msg.data) + 31  # opcode, length and 22 bytes of fixed fields
+            yield from asm.message(msg, offset)
+        for line in rep.loss_messages():
+            warnings.warn(RecordingLossWarning(line), stacklevel=2)
+        if asm.orphans:
+            warnings.warn(RecordingLossWarning(f"{path}: {asm.orphans} messages skipped: their channel definition "
+                                               "was in a lost chunk"), stacklevel=2)
+        _check_topics(path, asm, want)
+        yield from asm.finish()
 
 
-def _iter_file(path: Path, want, window, strict, validate_crcs, count_only, report: ScanReport):
-    summary, report.summary_error = check_summary(path)
-    if report.summary_error and strict:
-        raise RecordingError(report.summary_error, path=path)
-    # a summary that passed its CRC gives every channel up front (a damaged chunk may hold their definitions)
-    schemas: dict[int, Schema] = dict(summary.schemas) if summary is not None else {}
-    for c in summary.channels.values() if summary is not None else ():
-        report.channels[c.id] = ChannelInfo.build(c, schemas.get(c.schema_id))
-    if summary is not None:
-        _check_topics(path, report.channels, want)
-    asm = _Assembler(path, report, want, window, count_only, strict)
-    for rec, offset in scan(path, report, validate_crcs=validate_crcs, start_ns=window[0], end_ns=window[1],
-                            strict=strict):
-        if isinstance(rec, Message):
-            if report.log_times is not None:
-                report.log_times.setdefault(rec.channel_id, array("q")).append(rec.log_time)
-                report.message_bytes += len(rec.data) + 31  # opcode, length, 22 bytes of fixed fields
-            yield from asm.message(rec, offset)
-        elif isinstance(rec, Schema):
-            schemas[rec.id] = rec
-        elif isinstance(rec, Channel) and rec.id not in report.channels:
-            report.channels[rec.id] = ChannelInfo.build(rec, schemas.get(rec.schema_id))
-        elif isinstance(rec, Metadata):
-            report.metadata.append(rec)
-            if rec.name == EPISODE_METADATA and rec.metadata.get("episode", "").isdigit():
-                asm.ep_meta[int(rec.metadata["episode"])] = dict(rec.metadata)
-        elif isinstance(rec, Attachment):
-            report.attachments.append(rec)
-    for msg in report.loss_messages():
-        warnings.warn(RecordingLossWarning(msg), stacklevel=3)
-    if asm.orphans:
-        warnings.warn(RecordingLossWarning(f"{path}: {asm.orphans} messages skipped: their channel definition "
-                                           "was in a lost chunk"), stacklevel=3)
-    _check_topics(path, report.channels, want)
-    yield from asm.finish()
-
-
-def _check_topics(path: Path, channels: dict[int, ChannelInfo], want: set[str] | None) -> None:
+def _check_topics(path: Path, asm: _Assembler, want: set[str] | None) -> None:
     """A requested topic the recording lacks, or one that is not a tactrl tensor channel, raises."""
-    for c in channels.values() if want is not None else ():
+    channels = [asm.info(c) for c in {*asm.channels, *asm.report.channels}]
+    for c in channels if want is not None else ():
         if c.topic in want and not c.known:
             raise UnknownSchemaError(f"requested topic is not a tactrl tensor channel: {c.why_unknown}",
                                      path=path, channel=c.topic)
-    missing = sorted((want or set()) - {c.topic for c in channels.values()})
-    if missing:
-        have = sorted(c.topic for c in channels.values() if c.known and c.role != "episode")
+    if missing := sorted((want or set()) - {c.topic for c in channels}):
+        have = sorted(c.topic for c in channels if c.known and c.role != "episode")
         raise MissingChannelError(f"no channel {missing} in the recording (it has {have})", path=path,
                                   channel=missing[0])
 
@@ -519,23 +470,19 @@ class RecordingMeta:
 
 def read_meta(path: str | Path) -> RecordingMeta:
     """Metadata and attachments of a recording (mcap's index where the file is finished; else a scan)."""
-    path = Path(path)
+    path, report = Path(path), ScanReport(Path(path))
     summary, _ = check_summary(path)
     if summary is not None:
         with open(path, "rb") as f:
             reader = make_reader(f)
-            records, attached, complete = list(reader.iter_metadata()), list(reader.iter_attachments()), True
+            report.metadata, report.attachments, report.complete = [*reader.iter_metadata()], [*reader.iter_attachments()], True
     else:
-        report = ScanReport(path)
-        items = [rec for rec, _ in scan(path, report, decode_chunks=False)]
-        records, attached = [r for r in items if isinstance(r, Metadata)], [r for r in items if isinstance(r, Attachment)]
-        complete = report.complete
-    metadata = {m.name: dict(m.metadata) for m in records if m.name != EPISODE_METADATA}
-    config = None
-    if "tactrl.config" in metadata:
-        try:
-            config = json.loads(metadata["tactrl.config"]["json"])
-        except (KeyError, json.JSONDecodeError) as err:
-            raise RecordingError(f"metadata tactrl.config is not JSON: {err}", path=path) from err
-    return RecordingMeta(path, metadata.get("tactrl", {}), config, metadata, {a.name: a.data for a in attached},
-                         [dict(m.metadata) for m in records if m.name == EPISODE_METADATA], complete)
+        for _ in scan(path, report, decode_chunks=False):
+            pass
+    metadata = {m.name: dict(m.metadata) for m in report.metadata if m.name != EPISODE_METADATA}
+    try:
+        config = json.loads(metadata["tactrl.config"]["json"]) if "tactrl.config" in metadata else None
+    except (KeyError, json.JSONDecodeError) as err:
+        raise RecordingError(f"metadata tactrl.config is not JSON: {err}", path=path) from err
+    return RecordingMeta(path, metadata.get("tactrl", {}), config, metadata, {a.name: a.data for a in report.attachments},
+                         [dict(m.metadata) for m in report.metadata if m.name == EPISODE_METADATA], report.complete)

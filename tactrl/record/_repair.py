@@ -15,11 +15,10 @@ from typing import Any
 
 import numpy as np
 from google.protobuf.message import DecodeError
-from mcap.records import Attachment, Channel, Message, Metadata, Schema
 from mcap.writer import CompressionType, Writer
 
 from ._errors import RecordingError
-from ._reader import ScanReport, iter_episodes, scan
+from ._reader import ChannelInfo, ScanReport, iter_episodes, scan
 from ._schema import EPISODE_METADATA, Episode
 
 
@@ -57,42 +56,35 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
     report = ScanReport(path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_path.with_name(f".{out_path.name}.tmp")
-    schemas, channels, sids, ids, events = {}, {}, {}, {}, {"begin": set(), "end": set()}
+    sids, ids, events = {}, {}, {"begin": set(), "end": set()}
     comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
     try:
         with open(tmp, "wb") as fh:
             w = Writer(fh, chunk_size=chunk_size, compression=comp)
             w.start(profile="", library="tactrl recover")
-
-            def channel_id(old: int) -> int | None:  # registered on first use, with its schema
-                ch = channels.get(old)
-                if old not in ids and ch is not None and (not ch.schema_id or ch.schema_id in schemas):
-                    if ch.schema_id and ch.schema_id not in sids:
-                        s = schemas[ch.schema_id]
-                        sids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
-                    ids[old] = w.register_channel(ch.topic, ch.message_encoding, sids.get(ch.schema_id, 0),
-                                                  dict(ch.metadata))
-                return ids.get(old)
-
             n_msgs = 0
-            for rec, _ in scan(path, report):
-                if isinstance(rec, Schema):
-                    schemas.setdefault(rec.id, rec)
-                elif isinstance(rec, Channel):
-                    channels.setdefault(rec.id, rec)
-                elif isinstance(rec, Message) and (cid := channel_id(rec.channel_id)) is not None:
-                    if channels[rec.channel_id].metadata.get("tactrl.role") == "episode":
-                        try:
-                            ev = Episode.FromString(rec.data)
-                            events.get(ev.event, set()).add(ev.episode)
-                        except DecodeError:
-                            pass
-                    w.add_message(cid, rec.log_time, rec.data, rec.publish_time, rec.sequence)
-                    n_msgs += 1
-                elif isinstance(rec, Metadata):
-                    w.add_metadata(rec.name, dict(rec.metadata))
-                elif isinstance(rec, Attachment):
-                    w.add_attachment(rec.create_time, rec.log_time, rec.name, rec.media_type, rec.data)
+            for msg, _ in scan(path, report):
+                ch = report.channels.get(msg.channel_id)
+                if msg.channel_id not in ids and ch is not None and (not ch.schema_id or ch.schema_id in report.schemas):
+                    if ch.schema_id and ch.schema_id not in sids:  # channels and schemas registered on first use
+                        s = report.schemas[ch.schema_id]
+                        sids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
+                    ids[msg.channel_id] = w.register_channel(ch.topic, ch.message_encoding, sids.get(ch.schema_id, 0),
+                                                             dict(ch.metadata))
+                if msg.channel_id not in ids:
+                    continue
+                if ch.metadata.get("tactrl.role") == "episode":
+                    try:
+                        ev = Episode.FromString(msg.data)
+                        events.get(ev.event, set()).add(ev.episode)
+                    except DecodeError:
+                        pass
+                w.add_message(ids[msg.channel_id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
+                n_msgs += 1
+            for m in report.metadata:
+                w.add_metadata(m.name, dict(m.metadata))
+            for a in report.attachments:
+                w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
             rep = RecoveryReport(str(path), str(out_path), report.complete, n_msgs, report.chunks,
                                  len(report.bad_chunks), report.end_offset, report.lost_bytes, len(events["end"]),
                                  len(events["begin"] - events["end"]))
@@ -114,7 +106,8 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
         warnings.simplefilter("ignore")
         kept = sum(e.length for e in iter_episodes(path, count_only=True, report=report))
     rows, spans = [], []
-    for cid, ch in sorted(report.channels.items()):
+    for cid, c in sorted(report.channels.items()):
+        ch = ChannelInfo.build(c, report.schemas.get(c.schema_id))
         t = np.frombuffer(report.log_times.get(cid, b""), dtype=np.int64)
         gaps = np.diff(t)[np.diff(t) > 0]  # the median gap: robust to the gaps between episodes
         spans += [(t.min(), t.max())] if len(t) else []
@@ -124,13 +117,14 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
             "shape": list(ch.shape), "message_shape": list(ch.msg_shape), "messages": len(t),
             "rate_hz": 1e9 / float(np.median(gaps)) if len(gaps) and ch.role != "episode" else None,
             "tactrl": ch.known})
+    begun, ended = report.episodes["begin"], report.episodes["end"]
     info = next((dict(m.metadata) for m in reversed(report.metadata) if m.name == "tactrl"), {})
     lost, loss_lines = _loss(path, rows, info, kept, report)
     return {
         "path": str(path), "bytes": report.size, "status": report.status, "complete": report.complete,
         "summary_ok": report.summary_error is None, "messages": report.messages, "chunks": report.chunks,
         "bad_chunks": len(report.bad_chunks), "readable_until": report.end_offset, "bytes_lost": report.lost_bytes,
-        "episodes": {"begun": len(report.begun), "ended": len(report.ended), "cut": len(report.begun - report.ended)},
+        "episodes": {"begun": len(begun), "ended": len(ended), "cut": len(begun - ended)},
         "log_time_s": [min(s[0] for s in spans) / 1e9, max(s[1] for s in spans) / 1e9] if spans else [None, None],
         "channels": rows, "metadata": sorted({m.name for m in report.metadata if m.name != EPISODE_METADATA}),
         "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)} for a in report.attachments],
