@@ -27,11 +27,6 @@ RECORDED_TRAJ_KEY = ("recording", "traj_ids")
 MARKER = ".tactrl-mcap-dataset"  # written into every dataset root tactrl builds
 
 
-def _cache_root() -> Path:
-    base = os.environ.get("TACTRL_CACHE") or os.path.join(os.path.expanduser("~"), ".cache", "tactrl")
-    return Path(base) / "mcap"
-
-
 class McapDataset(BaseDatasetExperienceReplay):
     """Episodes of one recording or a folder of them, on memmap, sampled like any TorchRL buffer.
 
@@ -46,52 +41,41 @@ class McapDataset(BaseDatasetExperienceReplay):
         batch_size: samples per :meth:`sample` (default ``4 * slice_len``).
         slice_len: with the default sampler, sample ``slice_len``-step windows of one episode
             (``SliceSampler(strict_length=True)``); ``None``: uniform transitions.
-        root: folder of the memmap (default ``$TACTRL_CACHE/mcap/<fingerprint>``, reused while the
-            files and filters are unchanged); ``rebuild=True`` rebuilds it. A rebuild replaces the folder
-            only if tactrl made it (it holds ``episodes.json`` or ``.tactrl-mcap-dataset``) or it is empty,
-            and never one holding an input recording (``RecordingError`` otherwise). The memmap is built in
-            a temporary sibling folder and renamed into place when complete.
+        root: folder of the memmap (default ``$TACTRL_CACHE/mcap/<fingerprint>``, ``$TACTRL_CACHE`` defaulting
+            to ``~/.cache/tactrl``), reused while the files and filters are unchanged; ``rebuild=True``
+            rebuilds it. A rebuild replaces the folder only if tactrl made it (it holds ``episodes.json`` or
+            ``.tactrl-mcap-dataset``) or it is empty, and never one holding an input recording
+            (``RecordingError`` otherwise). The memmap is built in a temporary sibling folder and renamed
+            into place when complete.
         topics, start_s, end_s, strict: as in :func:`tactrl.record.iter_episodes`.
         min_length: drop pieces shorter than this (with a warning), e.g. ``slice_len``.
     """
 
     FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY = FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY
 
-    def __init__(
-        self,
-        paths: str | Path | Iterable[str | Path],
-        batch_size: int | None = None,
-        *,
-        slice_len: int | None = None,
-        root: str | Path | None = None,
-        topics: Iterable[str] | None = None,
-        start_s: float | None = None,
-        end_s: float | None = None,
-        strict: bool = False,
-        min_length: int = 1,
-        rebuild: bool = False,
-        sampler: Sampler | None = None,
-        transform: Callable | None = None,
-        prefetch: int | None = None,
-        pin_memory: bool = False,
-    ) -> None:
+    def __init__(self, paths: str | Path | Iterable[str | Path], batch_size: int | None = None, *,
+                 slice_len: int | None = None, root: str | Path | None = None, topics: Iterable[str] | None = None,
+                 start_s: float | None = None, end_s: float | None = None, strict: bool = False, min_length: int = 1,
+                 rebuild: bool = False, sampler: Sampler | None = None, transform: Callable | None = None,
+                 prefetch: int | None = None, pin_memory: bool = False) -> None:
         self.files = recording_files(paths)
         self.filters = {"topics": None if topics is None else sorted(topics), "start_s": start_s, "end_s": end_s,
                         "strict": strict, "min_length": int(min_length)}
-        self.fingerprint = self._fingerprint()
-        self.root = Path(root) if root is not None else _cache_root() / self.fingerprint
+        h = hashlib.sha1(json.dumps(self.filters, sort_keys=True).encode())
+        for f in self.files:
+            h.update(f"{f.resolve()}|{f.stat().st_size}|{f.stat().st_mtime_ns}\n".encode())
+        self.fingerprint = h.hexdigest()[:16]
+        cache = Path(os.environ.get("TACTRL_CACHE") or Path.home() / ".cache" / "tactrl") / "mcap"
+        self.root = Path(root) if root is not None else cache / self.fingerprint
         if rebuild or not self._is_downloaded():
-            data = self._build()
-        else:
-            data = TensorDict.load_memmap(self.data_path)
-            self.episodes = json.loads(self.meta_path.read_text())["episodes"]
+            self._build()
+        self.episodes = self._meta()["episodes"]
         if sampler is None:
             sampler = (SliceSampler(slice_len=int(slice_len), traj_key=TRAJ_KEY, strict_length=True)
                        if slice_len else RandomSampler())
-        if batch_size is None and slice_len:
-            batch_size = 4 * int(slice_len)
-        super().__init__(storage=TensorStorage(data), sampler=sampler, writer=ImmutableDatasetWriter(),
-                         batch_size=batch_size, transform=transform, prefetch=prefetch, pin_memory=pin_memory)
+        super().__init__(storage=TensorStorage(TensorDict.load_memmap(self.data_path)), sampler=sampler,
+                         writer=ImmutableDatasetWriter(), batch_size=4 * int(slice_len) if batch_size is None and
+                         slice_len else batch_size, transform=transform, prefetch=prefetch, pin_memory=pin_memory)
 
     # BaseDatasetExperienceReplay
     @property
@@ -106,28 +90,20 @@ class McapDataset(BaseDatasetExperienceReplay):
     def meta_path(self) -> Path:
         return self.root / "episodes.json"
 
-    def _is_downloaded(self) -> bool:
-        if not self.meta_path.is_file():
-            return False
+    def _meta(self) -> dict | None:
+        """``episodes.json`` where it is a tactrl dataset's (written last: the folder holds a whole dataset)."""
         try:
-            return json.loads(self.meta_path.read_text()).get("fingerprint") == self.fingerprint
-        except (OSError, json.JSONDecodeError):
-            return False
+            meta = json.loads(self.meta_path.read_text())
+        except (OSError, ValueError):
+            return None
+        return meta if isinstance(meta, dict) and {"fingerprint", "episodes"} <= meta.keys() else None
 
-    def _fingerprint(self) -> str:
-        h = hashlib.sha1()
-        for f in self.files:
-            st = f.stat()
-            h.update(f"{f.resolve()}|{st.st_size}|{st.st_mtime_ns}\n".encode())
-        h.update(json.dumps(self.filters, sort_keys=True).encode())
-        return h.hexdigest()[:16]
+    def _is_downloaded(self) -> bool:
+        return (self._meta() or {}).get("fingerprint") == self.fingerprint
 
     def _episodes(self, count_only: bool):
-        kw = dict(topics=self.filters["topics"], start_s=self.filters["start_s"], end_s=self.filters["end_s"],
-                  strict=self.filters["strict"], count_only=count_only)
-        for i, f in enumerate(self.files):
-            for ep in iter_episodes(f, **kw):
-                yield i, ep
+        kw = {k: self.filters[k] for k in ("topics", "start_s", "end_s", "strict")}
+        return ((i, ep) for i, f in enumerate(self.files) for ep in iter_episodes(f, count_only=count_only, **kw))
 
     def _check_replaceable(self) -> None:
         """Raise unless ``self.root`` may be deleted: absent, empty, or a tactrl dataset folder without
@@ -135,95 +111,67 @@ class McapDataset(BaseDatasetExperienceReplay):
         root = self.root
         if not root.exists() and not root.is_symlink():
             return
-        real = root.resolve()
-        for f in self.files:
-            if f.resolve().is_relative_to(real):
-                raise RecordingError(f"dataset root holds the input recording {f}; refusing to delete it", path=root)
-        if not root.is_dir():
-            raise RecordingError("not a tactrl dataset folder; refusing to delete it", path=root)
-        if (root / MARKER).is_file() or not any(root.iterdir()):
-            return
-        try:
-            meta = json.loads(self.meta_path.read_text())
-            if isinstance(meta, dict) and "fingerprint" in meta and "episodes" in meta:
-                return
-        except (OSError, ValueError):
-            pass
-        raise RecordingError(f"not a tactrl dataset folder; refusing to delete it (it holds neither "
-                             f"{self.meta_path.name} nor {MARKER}, and is not empty)", path=root)
+        inside = [f for f in self.files if f.resolve().is_relative_to(root.resolve())]
+        if inside:
+            raise RecordingError(f"dataset root holds the input recording {inside[0]}; refusing to delete it", path=root)
+        if not root.is_dir() or not ((root / MARKER).is_file() or not any(root.iterdir()) or self._meta()):
+            raise RecordingError(f"not a tactrl dataset folder; refusing to delete it (it holds neither "
+                                 f"{self.meta_path.name} nor {MARKER}, and is not empty)", path=root)
 
-    def _build(self) -> TensorDict:
+    def _build(self) -> None:
         self._check_replaceable()
         self.root.parent.mkdir(parents=True, exist_ok=True)
         token = f"{os.getpid()}-{uuid.uuid4().hex[:8]}"
-        tmp = self.root.with_name(f".{self.root.name}.building-{token}")
+        tmp, old = (self.root.with_name(f".{self.root.name}.{what}-{token}") for what in ("building", "old"))
         try:
             self._fill(tmp)
             self._check_replaceable()  # again: the folder may have changed while we read
             if self.root.exists() or self.root.is_symlink():
-                old = self.root.with_name(f".{self.root.name}.old-{token}")
                 self.root.rename(old)
-                tmp.rename(self.root)
-                shutil.rmtree(old, ignore_errors=True)
-            else:
-                tmp.rename(self.root)
+            tmp.rename(self.root)  # the memmap reopens from here (TensorDict.load_memmap)
         finally:
-            if tmp.exists():
-                shutil.rmtree(tmp, ignore_errors=True)
-        # reopen from the final place (the memmap built in ``tmp`` names files there)
-        return TensorDict.load_memmap(self.data_path)
+            for p in (tmp, old):
+                shutil.rmtree(p, ignore_errors=True)
 
     def _fill(self, root: Path) -> None:
         """Write the memmap and ``episodes.json`` into the new folder ``root``."""
         min_len = self.filters["min_length"]
-        lengths, short = [], 0
-        for _, ep in self._episodes(count_only=True):
-            if ep.length >= min_len:
-                lengths.append(ep.length)
-            else:
-                short += 1
+        lengths = [ep.length for _, ep in self._episodes(count_only=True)]
+        total, short = sum(n for n in lengths if n >= min_len), sum(n < min_len for n in lengths)
         if short:
             warnings.warn(RecordingLossWarning(f"McapDataset: {short} episode piece(s) shorter than min_length="
-                                               f"{min_len} dropped"), stacklevel=3)
-        total = sum(lengths)
+                                               f"{min_len} dropped"), stacklevel=4)
         if total == 0:
             raise RecordingError(f"no episodes of >= {min_len} steps in {[str(f) for f in self.files]}",
                                  path=self.files[0])
         root.mkdir()
         (root / MARKER).write_text("a tactrl McapDataset memmap; tactrl may delete this folder to rebuild it\n")
-        data = None
-        idx = 0
-        self.episodes = []
-        with warnings.catch_warnings():  # the counting pass already warned about every loss
+        data, idx, episodes = None, 0, []
+        with warnings.catch_warnings():
             warnings.simplefilter("ignore", RecordingLossWarning)
             for traj, (fi, ep) in enumerate(e for e in self._episodes(count_only=False) if e[1].length >= min_len):
-                td = ep.td
-                n = ep.length
+                td, n = ep.td, ep.length
                 if TRAJ_KEY in td.keys(include_nested=True):
-                    td.set(RECORDED_TRAJ_KEY, td.get(TRAJ_KEY))
-                    td.del_(TRAJ_KEY)
-                td.set(TRAJ_KEY, torch.full((n,), traj, dtype=torch.int64))
-                td.set(FILE_KEY, torch.full((n,), fi, dtype=torch.int64))
-                td.set(EPISODE_KEY, torch.full((n,), ep.episode, dtype=torch.int64))
+                    td.set(RECORDED_TRAJ_KEY, td.pop(TRAJ_KEY))
+                for key, value in ((TRAJ_KEY, traj), (FILE_KEY, fi), (EPISODE_KEY, ep.episode)):
+                    td.set(key, torch.full((n,), value, dtype=torch.int64))
                 if data is None:
                     data = td[:1].expand(total).memmap_like(root / self.data_path.name)
                     keys = set(data.keys(include_nested=True, leaves_only=True))
-                got = set(td.keys(include_nested=True, leaves_only=True))
-                if got != keys:
+                if (got := set(td.keys(include_nested=True, leaves_only=True))) != keys:
                     raise RecordingError(f"episode {ep.episode} has keys {sorted(map(str, got ^ keys))} that the "
                                          "first episode does not share (or lacks them); use topics=... to pick "
                                          "common channels", path=ep.path)
                 data[idx:idx + n] = td
+                episodes.append({"file": str(ep.path), "episode": ep.episode, "piece": ep.piece, "start": idx,
+                                 "length": n, "complete": ep.complete})
                 idx += n
-                self.episodes.append({"file": str(ep.path), "episode": ep.episode, "piece": ep.piece,
-                                      "start": idx - n, "length": n, "complete": ep.complete})
         if idx != total:
             raise RecordingError(f"the recordings changed while being read ({idx} != {total} steps)",
                                  path=self.files[0])
-        # the meta file last: a folder with it holds a whole dataset
-        (root / self.meta_path.name).write_text(json.dumps(
+        (root / self.meta_path.name).write_text(json.dumps(  # last: a folder with it holds a whole dataset
             {"fingerprint": self.fingerprint, "files": [str(f) for f in self.files], "filters": self.filters,
-             "episodes": self.episodes}, indent=1))
+             "episodes": episodes}, indent=1))
         del data
 
     def __repr__(self) -> str:

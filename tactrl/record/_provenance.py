@@ -11,13 +11,14 @@ from pathlib import Path
 @lru_cache(maxsize=1)
 def git_revision() -> dict[str, str]:
     """``{"revision": sha or "unknown", "dirty": "true"/"false"/"unknown"}`` of the tactrl checkout."""
-    root = Path(__file__).resolve().parents[2]
+    git = ["git", "-C", str(Path(__file__).resolve().parents[2])]
+
+    def run(*args: str) -> str:
+        return subprocess.run(git + list(args), capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+
     try:
-        sha = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True,
-                             timeout=10, check=True).stdout.strip()
-        status = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no"],
-                                capture_output=True, text=True, timeout=10, check=True).stdout
-        return {"revision": sha, "dirty": "true" if status.strip() else "false"}
+        return {"revision": run("rev-parse", "HEAD"),
+                "dirty": str(bool(run("status", "--porcelain", "--untracked-files=no"))).lower()}
     except (OSError, subprocess.SubprocessError):
         return {"revision": "unknown", "dirty": "unknown"}
 
@@ -31,23 +32,13 @@ def mjcf_files(model_path: str | Path) -> list[Path]:
     todo = [Path(model_path).resolve()]
     while todo:
         p = todo.pop(0)
-        if p in seen or not p.is_file():
-            continue
-        seen.append(p)
-        for inc in _INCLUDE.findall(p.read_text(errors="replace")):
-            todo.append((p.parent / inc).resolve())
+        if p not in seen and p.is_file():
+            seen.append(p)
+            todo += [(p.parent / inc).resolve() for inc in _INCLUDE.findall(p.read_text(errors="replace"))]
     return seen
 
 
 def tactrl_version() -> str:
-    try:
-        from .. import __version__
+    import tactrl
 
-        return str(__version__)
-    except ImportError:  # a stale editable install can import tactrl as a namespace package
-        from importlib.metadata import PackageNotFoundError, version
-
-        try:
-            return version("tactrl")
-        except PackageNotFoundError:
-            return "unknown"
+    return str(getattr(tactrl, "__version__", "unknown"))  # a stale editable install may import a namespace package

@@ -19,7 +19,7 @@ from array import array
 from collections.abc import Iterable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 import torch
@@ -108,14 +108,6 @@ class ChannelInfo:
         return info
 
 
-class BadChunk(NamedTuple):
-    offset: int
-    reason: str
-    compressed_bytes: int
-    start_ns: int
-    end_ns: int
-
-
 @dataclass
 class ScanReport:
     """What a read found: whether the file was finished, where reading stopped, what was lost, and the data
@@ -128,7 +120,7 @@ class ScanReport:
     error: str | None = None         # why reading stopped early
     chunks: int = 0
     messages: int = 0
-    bad_chunks: list[BadChunk] = field(default_factory=list)
+    bad_chunks: list[str] = field(default_factory=list)  # what was skipped, where, and why
     summary_error: str | None = None  # the summary section failed its CRC: the data section was read instead
     dropped: list[tuple[int, int, int]] = field(default_factory=list)  # (episode, steps kept, steps seen)
     schemas: dict[int, Schema] = field(default_factory=dict)
@@ -154,8 +146,7 @@ class ScanReport:
             "chunk open when the writer stopped) are lost"]
         if self.summary_error:
             out.append(f"{self.path}: {self.summary_error}; read the data section instead of the summary")
-        return out + [f"{self.path}: chunk at byte {b.offset} ({b.compressed_bytes} bytes, log time "
-                      f"{b.start_ns / 1e9:.6f}..{b.end_ns / 1e9:.6f} s) skipped: {b.reason}" for b in self.bad_chunks]
+        return out + [f"{self.path}: {b}" for b in self.bad_chunks]
 
 
 def check_summary(path: Path) -> tuple[Any, str | None]:
@@ -226,8 +217,9 @@ def scan(path: str | Path, report: ScanReport | None = None, *, validate_crcs: b
                     if strict:
                         raise CorruptChunkError(f"chunk skipped: {err or type(err).__name__}", path=path,
                                                 offset=start) from err
-                    report.bad_chunks.append(BadChunk(start, str(err) or type(err).__name__, len(rec.data),
-                                                      rec.message_start_time, rec.message_end_time))
+                    report.bad_chunks.append(f"chunk at byte {start} ({len(rec.data)} bytes, log time "
+                                             f"{rec.message_start_time / 1e9:.6f}..{rec.message_end_time / 1e9:.6f} s) "
+                                             f"skipped: {err or type(err).__name__}")
                     continue
             in_summary |= isinstance(rec, DataEnd)  # the summary's copies of schemas and channels are not read
             report.complete |= isinstance(rec, Footer)

@@ -42,8 +42,8 @@ from tensordict import TensorDictBase
 from ._errors import RecorderClosedError, RecordingError, ShapeMismatchError
 from ._provenance import git_revision, mjcf_files, tactrl_version
 from ._schema import (
-    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, Episode, channel_metadata, key_topic,
-    sample_field, step_prefix, tensor_head, to_wire, wire_schema,
+    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, Episode, TensorView, channel_metadata,
+    key_topic, tensor_head, to_wire, wire_schema,
 )
 
 log = logging.getLogger(__name__)
@@ -74,11 +74,8 @@ class MultiRate:
 
     @classmethod
     def of(cls, v: Any) -> MultiRate:
-        if isinstance(v, MultiRate):
-            return v
-        if isinstance(v, Mapping):
-            return cls(int(v["axis"]), float(v["rate_hz"]), str(v.get("align", "end")))
-        return cls(int(v[0]), float(v[1]))
+        return v if isinstance(v, MultiRate) else cls(int(v["axis"]), float(v["rate_hz"]), str(v.get("align", "end"))) \
+            if isinstance(v, Mapping) else cls(int(v[0]), float(v[1]))
 
 
 @dataclass
@@ -94,7 +91,6 @@ class RecorderStats:
 @dataclass
 class _Channel:
     key: Key
-    role: str
     topic: str
     dtype: torch.dtype
     shape: tuple[int, ...]          # per step
@@ -117,8 +113,7 @@ class _Stream:
     carry: dict[Key, bytes] = field(default_factory=dict)  # the last instant's states: a write must chain on
     traj: int | None = None
     base_ns: int = 0
-    last_ns: int = 0
-    last_t_ns: int | None = None
+    last_ns: int = 0                # log time of the last instant
 
 
 class _Sink:
@@ -375,9 +370,9 @@ class Recorder:
             offsets = tuple(int(round((first + j) / mr.rate_hz * 1e9)) for j in range(n))
             extra = dict(sample_axis=axis, rate_hz=mr.rate_hz)
         head = tensor_head(msg_shape, step_bytes // max(n, 1))
-        heads = tuple(sample_field(j) + head for j in range(n)) if mr is not None else (head,)
+        heads = tuple(TensorView(sample=j).SerializeToString() + head for j in range(n)) if mr is not None else (head,)
         logger = self._sink.channel(topic, schema, channel_metadata(key, role, t.dtype, shape, **extra))
-        ch = _Channel(key, role, topic, t.dtype, shape, axis, step_bytes, step_bytes // max(n, 1), heads, offsets, logger)
+        ch = _Channel(key, topic, t.dtype, shape, axis, step_bytes, step_bytes // max(n, 1), heads, offsets, logger)
         self._channels[(role, key)] = ch
         return ch
 
@@ -387,17 +382,15 @@ class Recorder:
         has_next = "next" in td.keys()
         for key, v in td.items(include_nested=True, leaves_only=True):
             key = (key,) if isinstance(key, str) else tuple(key)
-            is_next = has_next and key[0] == "next"
-            k = key[1:] if is_next else key
+            k = key[1:] if has_next and key[0] == "next" else key
             if any(k[:len(e)] == e or key[:len(e)] == e for e in self.exclude):
                 continue
-            if not isinstance(v, torch.Tensor):
-                if key not in self._warned:
-                    self._warned.add(key)
-                    warnings.warn(f"Recorder {self.path}: key {key} is not a tensor ({type(v).__name__}); "
-                                  "not recorded", stacklevel=4)
-                continue
-            (nxt if is_next else root)[k] = v
+            if isinstance(v, torch.Tensor):
+                (root if k is key else nxt)[k] = v
+            elif key not in self._warned:
+                self._warned.add(key)
+                warnings.warn(f"Recorder {self.path}: key {key} is not a tensor ({type(v).__name__}); not recorded",
+                              stacklevel=4)
         return root, nxt, has_next
 
     # ------------------------------------------------------------------ writing
@@ -429,11 +422,10 @@ class Recorder:
             return
         root, nxt, has_next = self._leaves(td)
         mode = "transitions" if has_next else "instants"
-        plan = [("state", k, root[k], nxt.get(k)) for k in root if not has_next or k in nxt] + \
-               [("root", k, root[k], None) for k in root if has_next and k not in nxt] + \
-               [("next", k, None, nxt[k]) for k in nxt if k not in root]
         groups: dict[str, list] = {"state": [], "root": [], "next": []}  # role -> (channel, root, next) bytes
-        for role, key, rt, nt in plan:
+        for key in {**root, **nxt}:
+            rt, nt = root.get(key), nxt.get(key)
+            role = "next" if rt is None else "state" if nt is not None or not has_next else "root"
             ch = self._channel(role, key, rt if rt is not None else nt)
             if role == "state" and nt is not None and (nt.shape != rt.shape or nt.dtype != rt.dtype):
                 raise ShapeMismatchError(f"key {key}: root {list(rt.shape)} {rt.dtype} but next "
@@ -485,7 +477,7 @@ class Recorder:
             if cont and transitions:
                 cont = all(ra[row, 0].tobytes() == stream.carry.get(c.key) for c, ra, _ in groups["state"])
             elif cont and times[0] is not None:
-                cont = stream.last_t_ns is None or int(times[0][row, 0]) >= stream.last_t_ns
+                cont = int(times[0][row, 0]) >= stream.last_ns - stream.base_ns
             t_ns = self._instant_times(times, row, a, b, transitions)
             if not cont:
                 self._begin(row, stream, mode, signature, None if traj is None else int(traj[row, a]),
@@ -510,7 +502,7 @@ class Recorder:
             self._end_episode(row, "break")
         base = 0 if (wall or self.timeline == "absolute") else self._timeline_ns + self._gap_ns - int(t0_ns)
         stream.episode, stream.signature, stream.mode, stream.base_ns = self._next_episode, signature, mode, base
-        stream.step, stream.carry, stream.traj = -1, {}, traj
+        stream.step, stream.carry, stream.traj, stream.last_ns = -1, {}, traj, base + int(t0_ns)
         self._next_episode += 1
         self.stats.episodes += 1
         log0 = base + int(t0_ns)
@@ -536,7 +528,7 @@ class Recorder:
         plan = [(c, memoryview(np.ascontiguousarray(v)).cast("B"), j0, len(v)) for c, v, j0 in plan]
         s0, base, n_msgs, n_bytes, last = stream.step + 1 - cont, stream.base_ns, 0, 0, 0
         for j in range(len(t_ns)):
-            pre, t_log = step_prefix(stream.episode, s0 + j), base + int(t_ns[j])
+            pre, t_log = TensorView(episode=stream.episode, step=s0 + j).SerializeToString(), base + int(t_ns[j])
             for c, mv, j0, n in plan:
                 if 0 <= j - j0 < n:
                     o, nb = (j - j0) * c.step_bytes, c.msg_bytes
@@ -548,9 +540,8 @@ class Recorder:
                     last = max(last, t_log + c.offsets_ns[-1])
         self.stats.messages += n_msgs
         self.stats.payload_bytes += n_bytes
-        stream.last_ns = max(stream.last_ns, base + int(t_ns[-1]))
+        stream.step, stream.last_ns = s0 + len(t_ns) - 1, base + int(t_ns[-1])
         self._timeline_ns = max(self._timeline_ns, last, stream.last_ns)
-        stream.step, stream.last_t_ns = s0 + len(t_ns) - 1, int(t_ns[-1])
         if transitions:
             stream.carry = {c.key: mv[len(mv) - c.step_bytes:].tobytes() for c, mv, _, _ in plan[:len(groups["state"])]}
 

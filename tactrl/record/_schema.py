@@ -85,14 +85,6 @@ def tensor_head(shape: tuple[int, ...], nbytes: int) -> bytes:
     return full[:len(full) - nbytes]
 
 
-def step_prefix(episode: int, step: int) -> bytes:
-    return TensorView(episode=episode, step=step).SerializeToString()
-
-
-def sample_field(sample: int) -> bytes:
-    return TensorView(sample=sample).SerializeToString()
-
-
 def wire_schema(dtype: torch.dtype) -> tuple[str, np.dtype]:
     """(schema name, numpy wire dtype) of a torch dtype; ``TypeError`` for one that cannot be recorded."""
     kind = _DTYPE_KIND.get(str(dtype).removeprefix("torch."))

@@ -15,7 +15,7 @@ from tactrl.record import (
     ShapeMismatchError, TruncatedRecordingError, UnknownSchemaError, iter_episodes,
 )
 from tactrl.record._reader import check_summary
-from tactrl.record._schema import step_prefix, tensor_head
+from tactrl.record._schema import TensorView, tensor_head
 
 from .conftest import assert_bit_exact, make_episodes
 
@@ -149,7 +149,7 @@ def test_when_a_message_shape_mismatches_its_schema_expect_shape_mismatch_error(
     def corrupt(w, cid):
         def hook(ch, m):
             if ch.topic == "/observation":  # declared [6] float32: write [5]
-                return step_prefix(0, 3) + tensor_head((5,), 20) + bytes(20)
+                return TensorView(episode=0, step=3).SerializeToString() + tensor_head((5,), 20) + bytes(20)
             return m.data
         return hook
 
