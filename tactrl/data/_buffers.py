@@ -79,10 +79,13 @@ def cut_saved_buffer(path: str | Path, n: int) -> None:
     """Make the buffer saved at ``path`` hold its first ``n`` rows, with the writer appending at row ``n``.
 
     Upstream gap: torchrl (0.15) has no public call to shorten a storage (``Storage`` has no ``set_len`` /
-    ``truncate``; its length lives in the private ``_len``, the writer's position in ``_cursor``). The one
-    public route is the checkpoint that ``ReplayBuffer.loads`` reads, so this rewrites its two length fields
-    (``storage/storage_metadata.json`` ``len``, ``writer/metadata.json`` ``cursor``), atomically.
-    ``tests/data/test_collect_buffer.py`` fails loudly if torchrl changes that format.
+    ``truncate``, only ``empty``; its length lives in the private ``_len``, the writer's position in
+    ``_cursor``). The one public route is the checkpoint that ``ReplayBuffer.loads`` reads, so this rewrites
+    its length fields: ``storage/storage_metadata.json`` ``len`` and ``writer/metadata.json`` ``cursor`` and
+    ``write_count``. Each file is replaced atomically, the two one after the other: a kill between them leaves
+    a half cut that the next call completes (a resumed collect run makes that call every time).
+    ``tests/data/test_collect_buffer.py::test_when_torchrl_changes_the_checkpoint_fields_cut_saved_buffer_edits_expect_failure``
+    fails if torchrl renames these files or fields or stops reading them.
     """
     path = Path(path)
     storage, writer = path / "storage" / "storage_metadata.json", path / "writer" / "metadata.json"
@@ -93,4 +96,4 @@ def cut_saved_buffer(path: str | Path, n: int) -> None:
     rows = TensorDict.load_memmap(path / "storage").shape[0]
     atomic_write_json(storage, {**meta, "len": int(n)})
     wmeta = json.loads(writer.read_text()) if writer.is_file() else {}
-    atomic_write_json(writer, {**wmeta, "cursor": int(n) % rows})
+    atomic_write_json(writer, {**wmeta, "cursor": int(n) % rows, "write_count": int(n)})

@@ -63,3 +63,35 @@ def test_when_buffer_folder_is_not_a_saved_buffer_expect_error_naming_it(tmp_pat
 
     with pytest.raises(FileNotFoundError, match="storage_metadata.json"):
         load_sequence_buffer(tmp_path)
+
+
+def test_when_torchrl_changes_the_checkpoint_fields_cut_saved_buffer_edits_expect_failure(tmp_path):
+    """``cut_saved_buffer`` shortens a saved buffer by editing torchrl's checkpoint (torchrl 0.15 has no public
+    truncate): ``storage/storage_metadata.json`` ``len``, ``writer/metadata.json`` ``cursor`` and
+    ``write_count``, read back by ``ReplayBuffer.loads``. A torchrl release that renames these files or fields,
+    or stops reading them, fails here, naming what moved."""
+    import json
+
+    from tensordict import TensorDict
+
+    from tactrl.data import load_sequence_buffer, save_buffer
+    from tactrl.data._buffers import cut_saved_buffer
+
+    def rows(start, n, traj):
+        return TensorDict({"x": torch.arange(start, start + n, dtype=torch.float32)[:, None],
+                           TRAJ_KEY: torch.full((n,), traj)}, [n])
+
+    path = tmp_path / "b"
+    buf = sequence_buffer(path, capacity=50, slice_len=5)
+    buf.extend(rows(0, 30, 0))
+    save_buffer(buf, path)
+    storage, writer = path / "storage" / "storage_metadata.json", path / "writer" / "metadata.json"
+    assert storage.is_file() and writer.is_file(), f"torchrl's checkpoint files moved: {sorted(map(str, path.rglob('*')))}"
+    assert json.loads(storage.read_text()).get("len") == 30, f"no 'len' in {storage}: {storage.read_text()}"
+    w = json.loads(writer.read_text())
+    assert (w.get("cursor"), w.get("write_count")) == (30, 30), f"no 'cursor'/'write_count' in {writer}: {w}"
+    cut_saved_buffer(path, 12)
+    again = load_sequence_buffer(path, slice_len=5)  # ReplayBuffer.loads reads the fields back ...
+    assert len(again) == 12 and again.write_count == 12, "ReplayBuffer.loads ignores the length fields"
+    again.extend(rows(100, 5, 1))  # ... and the writer appends at the cut
+    torch.testing.assert_close(again[:]["x"].squeeze(-1), torch.cat([torch.arange(12.0), torch.arange(100.0, 105.0)]))
