@@ -14,7 +14,6 @@ from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase
 from tqdm.auto import tqdm
 
-from ._buffers import TRAJ_KEY
 
 
 @dataclass
@@ -75,7 +74,11 @@ def collect_episodes(
         max_frames_per_traj=episode_steps, reset_at_each_iter=False, split_trajs=False,
         auto_register_policy_transforms=False,
     )
-    offset = stats.episodes
+    if stats.episodes:  # a resumed run numbers its trajectories on (one per env and batch), through the
+        # Collector's public state dict, which carries its trajectory counter ("traj_pool"); torchrl then
+        # gives the envs' first trajectories the ids that follow (the rest of the state stays fresh)
+        collector.load_state_dict({"frames": 0, "iter": 0, "traj_pool": {"traj_id": torch.tensor(stats.episodes)}},
+                                  strict=False)
     start = time.perf_counter() - stats.wall_seconds
     bar = tqdm(total=episodes, initial=stats.episodes, desc="collect", unit="episode", disable=not progress)
     try:
@@ -83,8 +86,6 @@ def collect_episodes(
             batch = batch.reshape(n_envs, episode_steps) if batch.ndim == 1 else batch
             take = min(n_envs, episodes - stats.episodes)
             batch = batch[:take]
-            if offset:  # a resumed run numbers its trajectories after the earlier part's
-                batch.set(TRAJ_KEY, batch.get(TRAJ_KEY) + offset)
             for hook in hooks:
                 hook(batch)
             if buffer is not None:

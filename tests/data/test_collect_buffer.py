@@ -95,3 +95,21 @@ def test_when_torchrl_changes_the_checkpoint_fields_cut_saved_buffer_edits_expec
     assert len(again) == 12 and again.write_count == 12, "ReplayBuffer.loads ignores the length fields"
     again.extend(rows(100, 5, 1))  # ... and the writer appends at the cut
     torch.testing.assert_close(again[:]["x"].squeeze(-1), torch.cat([torch.arange(12.0), torch.arange(100.0, 105.0)]))
+
+
+def test_when_a_collection_resumes_expect_trajectory_ids_numbered_on_through_the_collector_state_dict():
+    from tactrl.data._collect import CollectStats
+
+    def ids(episodes, done=None, n_envs=1):
+        from torchrl.envs import SerialEnv
+
+        seen = []
+        one = lambda: CableEnv(world=CableWorldParams(episode_steps=5))  # noqa: E731
+        collect_episodes((lambda: SerialEnv(n_envs, one)) if n_envs > 1 else one, RandomSectorPolicy(seed=0),
+                         episodes=episodes, episode_steps=5, step_s=0.2, progress=False, seed=0, done=done,
+                         hooks=[lambda b: seen.append(b[TRAJ_KEY][:, 0].tolist())])
+        return seen
+
+    assert ids(3) == [[0], [1], [2]]
+    assert ids(3, done=CollectStats(pairs=10, episodes=2)) == [[2]]  # as the uninterrupted run's third episode
+    assert ids(6, done=CollectStats(pairs=20, episodes=4), n_envs=2) == [[4, 5]]
