@@ -3,6 +3,23 @@
 Legend: d -> ``("state","cable_length")`` (m, grasp point to anchor point), alpha ->
 ``("state","cable_angle")`` (rad, counter-clockwise from +x), T -> ``("state","cable_tension")`` (N),
 o_t -> ``"observation"`` (260-D marker field, mm), u_t -> ``"action"`` (planar gripper velocity, m/s).
+
+What makes it as hard as the real rig (§3.4.6, §3.5; the assets README has the table):
+
+- the command is not what the arm executes (tactrl.envs._motion: per-episode gain, heading and drift
+  errors, a low-frequency tracking error and the tendon-driven arm's ringing when the command changes);
+  the executed velocity is ``("safety","applied_action")``, always inside the speed bound and workspace;
+- the gel is a standard linear solid (tactrl.sensors.gelsight): the rig's gel joints carry the
+  instantaneous stiffness k_0 = (1 + r_1) k_inf with a spring reference that follows the Maxwell arm,
+  q_spring = c_slip + r_1 / (1 + r_1) x_v, dx_v/dt = (q - c_slip - x_v) / tau, so the gel force is
+  F = k_inf x + k_1 (x - x_v) and the field lags and creeps;
+- the cable's pull F loads the pad: it tilts the rig in the grasp (the line of pull lies h below the
+  grip's mid-plane, taken by the two pads as a pressure couple, P = h F / 2 on the sensing pad) and
+  wedges it between the fingers, N = N0 + kappa_w |F|; the Hertz patch follows (radius, indentation,
+  stiffness, friction limit mu N, centre of pressure and elongation; see the sensor's legend).
+
+Legend (cont.): h -> ``rig_pull_height_mm``, kappa_w -> ``rig_wedge_load_ratio``, x_v -> ``_viscous``,
+c_slip -> ``_gel_ref[:2]`` (``_gel_ref[2]``: the twist's rest angle).
 """
 
 from __future__ import annotations
@@ -22,6 +39,7 @@ from torchrl.envs import EnvBase
 
 from ..sensors import GelSightModel, GelSightParams, coulomb_slip
 from ._seeding import EpisodeSeeder
+from ._motion import ArmTracking, ArmTrackingParams
 from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
 from ._validation import check_action, coerce_params
 from ._workspace import PolarWorkspace
@@ -59,6 +77,25 @@ class CableWorldParams:
     render_width: int = 320
     render_height: int = 240
     camera: str = "top"
+    # Executed motion (tactrl.envs._motion). §3.4.6/§3.5 report noise in the robot's movements and shaking
+    # of the tendon-driven arm when its low-level controller engages, with no figures; these are chosen so
+    # that over one 2 s, 6 cm segment of the §3.4.2 protocol the executed path departs from the command by
+    # ~5-8 mm (gain 3 mm, heading 3 mm, drift 3 mm, tracking ~4.5 mm, 1 sigma) and a start or turn rings
+    # with ~1.6 mm amplitude per 3 cm/s of change for ~2 frames. All zero (and shake 0 Hz): exact execution.
+    motion_gain_std_frac: float = 0.05  # per-episode per-axis gain error (WAM Cartesian calibration)
+    motion_heading_std_deg: float = 3.0  # per-episode heading error of the executed velocity
+    motion_drift_std_frac: float = 0.05  # per-episode drift while moving, fraction of the commanded speed
+    motion_tracking_std_frac: float = 0.10  # low-frequency tracking error (OU), fraction of the speed
+    motion_tracking_time_s: float = 1.0  # its correlation time: slower than a step, within a segment
+    motion_shake_frequency_hz: float = 3.0  # tracking-loop ringing (tendon compliance); aliased at 5 Hz
+    motion_shake_damping_ratio: float = 0.15  # decays to 1/e in 1 / (zeta 2 pi f) = 0.35 s
+    # How the cable's pull loads the sensing pad (module legend). The rig hangs below the fingers: its
+    # line of pull 12 mm below the grip's mid-plane shifts the pad's pressure centre by 0.4 mm per N of
+    # pull at the grip force (e = h F / 2N), and the tilted rig wedges between the fingers, adding
+    # 1 N of squeeze per N of pull (+40 % normal load at the 6 N top of the workspace). Chosen, not
+    # measured (the dissertation describes the rig only as "easily grasped"); 0 turns either off.
+    rig_pull_height_mm: float = 12.0
+    rig_wedge_load_ratio: float = 1.0
 
     def __post_init__(self) -> None:
         for name in ("cable_stiffness_n_per_m", "cable_rest_length_m", "rig_mass_kg", "timestep_s",
@@ -68,9 +105,21 @@ class CableWorldParams:
         for name in ("episode_steps", "interp_chunks", "render_width", "render_height"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"CableWorldParams.{name} must be >= 1, got {getattr(self, name)!r}")
-        for name in ("cable_damping_ns_per_m", "settle_s", "move_s"):
-            if getattr(self, name) < 0:
-                raise ValueError(f"CableWorldParams.{name} must be >= 0, got {getattr(self, name)!r}")
+        for name in ("cable_damping_ns_per_m", "settle_s", "move_s", "motion_gain_std_frac",
+                     "motion_heading_std_deg", "motion_drift_std_frac", "motion_tracking_std_frac",
+                     "motion_shake_frequency_hz", "rig_pull_height_mm", "rig_wedge_load_ratio"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"CableWorldParams.{name} must be >= 0 and finite, got {value!r}")
+        if not (math.isfinite(self.motion_tracking_time_s) and self.motion_tracking_time_s > 0):
+            raise ValueError(f"CableWorldParams.motion_tracking_time_s must be > 0, got {self.motion_tracking_time_s!r}")
+        if not 0 < self.motion_shake_damping_ratio < 1:
+            raise ValueError("CableWorldParams.motion_shake_damping_ratio must lie in (0, 1) (an under-damped "
+                             f"tracking loop), got {self.motion_shake_damping_ratio!r}")
+        chunk_s = 1.0 / (self.control_hz * self.interp_chunks)
+        if self.motion_shake_frequency_hz > 0.25 / chunk_s:
+            raise ValueError(f"CableWorldParams.motion_shake_frequency_hz must be <= {0.25 / chunk_s:g} Hz (a quarter "
+                             f"of the {1 / chunk_s:g} Hz mocap update rate), got {self.motion_shake_frequency_hz!r}")
         if not self.d_min_m < self.d_max_m:
             raise ValueError(f"CableWorldParams.d_max_m must exceed d_min_m ({self.d_min_m}), got {self.d_max_m}")
         if not -180 < self.alpha_min_deg < self.alpha_max_deg < 180:
@@ -92,6 +141,14 @@ class CableWorldParams:
         return 1.0 / self.control_hz
 
     @property
+    def arm_tracking(self) -> ArmTrackingParams:
+        return ArmTrackingParams(
+            gain_std_frac=self.motion_gain_std_frac, heading_std_deg=self.motion_heading_std_deg,
+            drift_std_frac=self.motion_drift_std_frac, tracking_error_std_frac=self.motion_tracking_std_frac,
+            tracking_error_time_s=self.motion_tracking_time_s, shake_frequency_hz=self.motion_shake_frequency_hz,
+            shake_damping_ratio=self.motion_shake_damping_ratio)
+
+    @property
     def workspace(self) -> PolarWorkspace:
         return PolarWorkspace(self.d_min_m, self.d_max_m, math.radians(self.alpha_min_deg),
                               math.radians(self.alpha_max_deg))
@@ -99,9 +156,10 @@ class CableWorldParams:
 
 @dataclass
 class _GelState:
-    shear_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    shear_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))  # x = q - c_slip, the gel's deflection
     twist_rad: float = 0.0
-    centre_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    centre_mm: np.ndarray = field(default_factory=lambda: np.zeros(2))  # c_slip: where the rig sits on the gel
+    force_n: np.ndarray = field(default_factory=lambda: np.zeros(2))  # F: the gel's force on the rig
 
 
 class CableEnv(MjEnvCommon, EnvBase):
@@ -114,9 +172,11 @@ class CableEnv(MjEnvCommon, EnvBase):
       baseline frame taken at reset (mm).
     - ``("state", k)`` ``[1]`` for k in cable_length (m), cable_angle (rad), cable_tension (N),
       gripper_xy ``[2]`` (m): privileged ground truth, never a learning input.
-    - ``("safety","applied_action")`` ``[2]``: velocity actually executed after speed clipping and workspace
-      projection; ``("safety","projected")``, ``("safety","clipped")``, ``("safety","slipped")``,
-      ``("safety","unstable")`` ``[1]`` bool flags.
+    - ``("safety","applied_action")`` ``[2]``: the velocity the gripper actually executed over the step (m/s):
+      the command after speed clipping, the arm's tracking errors and ringing, and workspace projection
+      (every 1/interp_chunks of a step: the executed motion never leaves the workspace or the speed bound);
+      ``("safety","projected")`` (the workspace bound acted), ``("safety","clipped")`` (the speed bound cut
+      the command or the executed motion), ``("safety","slipped")``, ``("safety","unstable")`` ``[1]`` bools.
     - ``("time","sim")`` ``[1]`` float64: seconds since the episode started.
     - ``("meta","episode_seed")`` ``[1]`` int64: the seed of this episode; pass it back as
       ``("meta","reset_seed")`` to ``reset`` to replay the episode.
@@ -124,7 +184,8 @@ class CableEnv(MjEnvCommon, EnvBase):
     Args:
         world: :class:`CableWorldParams` (or a mapping of its fields).
         gelsight: :class:`~tactrl.sensors.GelSightParams` (or a mapping).
-        seed: seeds start angles and sensor noise, episode by episode (see ``tactrl.envs._seeding``).
+        seed: seeds start angles, sensor noise and executed-motion errors, episode by episode (see
+            ``tactrl.envs._seeding``).
         first_episode: index of the first episode after seeding (a resumed collection skips ahead).
         from_pixels: add ``"pixels"`` ``[H, W, 3]`` uint8 frames (needs an OpenGL backend).
     """
@@ -157,7 +218,14 @@ class CableEnv(MjEnvCommon, EnvBase):
         self._episode_seed = 0
         self._rng = np.random.default_rng(0)
         self._grasp = np.zeros(2)
-        self._indentation = 0.0
+        w = self.world
+        self._arm = ArmTracking(w.arm_tracking, w.step_s / int(w.interp_chunks), int(w.interp_chunks))
+        # the pad's load (N, P_x, P_y) as the gel feels it: Kelvin-Voigt and creeping parts (Lee-Radok)
+        self._load_fast = np.zeros(3)
+        self._load_slow = np.zeros(3)
+        self._load_target = np.zeros(3)
+        self._gel_ref = np.zeros(3)
+        self._viscous = np.zeros(3)
         self._baseline = np.zeros((self.sensor.num_markers, 2))
         self._t0 = 0.0
         self._steps = 0
@@ -183,14 +251,46 @@ class CableEnv(MjEnvCommon, EnvBase):
         joints = [name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ("gel_x", "gel_y", "gel_twist")]
         self._qadr = np.array([m.jnt_qposadr[j] for j in joints])
         self._dadr = np.array([m.jnt_dofadr[j] for j in joints])
-        m.jnt_stiffness[joints[0]] = m.jnt_stiffness[joints[1]] = g.shear_stiffness_n_per_m
-        m.jnt_stiffness[joints[2]] = g.twist_stiffness_nm_per_rad
+        self._joints = joints
+        self._base_stiffness = np.array([g.shear_stiffness_n_per_m, g.shear_stiffness_n_per_m,
+                                         g.twist_stiffness_nm_per_rad]) * (1.0 + g.relaxation_ratio)
+        self._reset_contact()
         m.dof_damping[self._dadr[:2]] = g.shear_damping_ns_per_m
         m.dof_damping[self._dadr[2]] = g.twist_damping_nms_per_rad
         self._rig_site = name2id(m, mujoco.mjtObj.mjOBJ_SITE, "rig_cable")
         # grasp point = where the rig's cable attachment sits with an undeflected gel
         self._grasp_offset = np.array(m.site_pos[self._rig_site][:2], dtype=np.float64)
         self._spring0 = m.qpos_spring.copy()
+        self._spring0_twist = float(self._spring0[self._qadr[2]])
+        # standard linear solid: the spring reference follows the Maxwell arm every few mocap updates
+        # (every <= tau / 10: an exact exponential update per interval, the deflection held over it)
+        chunk_s = w.step_s / int(w.interp_chunks)
+        self._relax_every = max(1, int(g.relaxation_time_s / (10.0 * chunk_s)))
+        self._viscous_gain = -math.expm1(-self._relax_every * chunk_s / g.relaxation_time_s)  # 1 - exp(-dt / tau)
+        self._chunk_count = 0
+        self._viscous_share = g.relaxation_ratio / (1.0 + g.relaxation_ratio)  # k_1 / k_0
+        q0 = int(self._qadr[0])
+        contiguous = list(self._qadr) == [q0, q0 + 1, q0 + 2]
+        self._gel_slice = slice(q0, q0 + 3) if contiguous else None
+        self._shear_index = slice(q0, q0 + 2) if contiguous else self._qadr[:2]
+
+    def _reset_contact(self) -> None:
+        """Joint stiffnesses of the unloaded patch (radius a0): k_0 = (1 + r_1) k_inf for shear and twist."""
+        self._model.jnt_stiffness[self._joints] = self._base_stiffness
+        self._contact_scale = 1.0
+        self._k0_shear = float(self._base_stiffness[0])
+
+    def _set_contact_scale(self, scale: float) -> None:
+        """Rescale the joint stiffnesses to a patch of radius ``scale * a0``: shear ~ a (Mindlin), twist ~ a^3 (Lubkin).
+
+        Relative to the present values, so a stiffness set on the model from outside keeps its ratio.
+        """
+        m, joints = self._model, self._joints
+        ratio = float(scale) / self._contact_scale
+        m.jnt_stiffness[joints[:2]] *= ratio
+        m.jnt_stiffness[joints[2]] *= ratio**3
+        self._contact_scale = float(scale)
+        self._k0_shear = float(m.jnt_stiffness[joints[0]])
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
@@ -227,45 +327,123 @@ class CableEnv(MjEnvCommon, EnvBase):
         self._data.mocap_pos[self._mocap, :2] = xy - self._grasp_offset
 
     def _advance(self, path: np.ndarray | None, seconds: float) -> None:
-        """Step physics for ``seconds``; with ``path`` ``[n, 2]`` move the grasp point along it meanwhile."""
-        n_steps = round(seconds / self.world.timestep_s)
+        """Step physics for ``seconds``; with ``path`` ``[n, 2]`` move the grasp point along it meanwhile.
+
+        The gel's contact stiffness is set for the load at the start; its Maxwell arms are updated
+        after every mocap update (``interp_chunks`` per control step).
+        """
+        w = self.world
+        start_load = self._pad_load()
+        n_steps = round(seconds / w.timestep_s)
+        per_chunk = round(w.step_s / w.timestep_s) // int(w.interp_chunks)
+        self._update_contact()
+        m, d, every = self._model, self._data, self._relax_every
         if path is None:
-            if n_steps:
-                mujoco.mj_step(self._model, self._data, nstep=n_steps)
+            chunks, rest = divmod(n_steps, per_chunk)
+            for _ in range(chunks):
+                mujoco.mj_step(m, d, nstep=per_chunk)
+                self._chunk_count += 1
+                if self._chunk_count % every == 0:
+                    self._relax_gel()
+            if rest:
+                mujoco.mj_step(m, d, nstep=rest)
+        else:
+            per = max(n_steps // len(path), 1)
+            for xy in path:
+                self._set_grasp(xy)
+                mujoco.mj_step(m, d, nstep=per)
+                self._chunk_count += 1
+                if self._chunk_count % every == 0:
+                    self._relax_gel()
+        self._creep_load(start_load, self._pad_load(), seconds)
+
+    def _relax_gel(self) -> None:
+        """One update of the standard linear solid: x_v += (x - x_v)(1 - exp(-dt/tau)); move the spring reference."""
+        if self._viscous_share == 0.0:
             return
-        per = max(n_steps // len(path), 1)
-        for xy in path:
-            self._set_grasp(xy)
-            mujoco.mj_step(self._model, self._data, nstep=per)
+        sl = self._gel_slice if self._gel_slice is not None else self._qadr
+        v = self._viscous
+        v += (self._data.qpos[sl] - self._gel_ref - v) * self._viscous_gain
+        self._model.qpos_spring[sl] = self._gel_ref + self._viscous_share * v
+
+    def _update_contact(self) -> None:
+        """Contact stiffness for the patch the gel has now (radius from the crept normal load)."""
+        if not self.gel_params.load_dependent_patch:
+            return
+        scale = float(self.gel_params.load_scale(self._felt_load()[0]))
+        if scale != self._contact_scale:
+            self._set_contact_scale(scale)
+
+    def _pad_load(self) -> np.ndarray:
+        """The sensing pad's load now ``[3]``: N = N0 + kappa_w |F| (N) and the pressure moment P = h (-F) / 2 (N mm)."""
+        force = self._gel_force()
+        moment = -0.5 * self.world.rig_pull_height_mm * force
+        return np.array([self._normal_force(force), moment[0], moment[1]])
+
+    def _felt_load(self) -> np.ndarray:
+        """The load the gel's deformation follows ``[3]``: r * Kelvin-Voigt part + (1 - r) * creeping part."""
+        r = self.gel_params.instant_fraction
+        return r * self._load_fast + (1.0 - r) * self._load_slow
+
+    def _settle_load(self) -> None:
+        """The gel fully relaxed under the present load (the rig stays gripped between rollouts)."""
+        self._load_fast = self._pad_load()
+        self._load_slow = self._load_fast.copy()
+
+    def _creep_load(self, start: np.ndarray, end: np.ndarray, seconds: float) -> None:
+        """Advance both parts over ``seconds`` with the load ramping from ``start`` to ``end`` (exact for a ramp)."""
+        if seconds <= 0:
+            return
+        g = self.gel_params
+        ramp = end - start
+        decay = math.exp(-seconds / g.normal_time_constant_s)
+        self._load_fast = end + (self._load_fast - start) * decay - ramp * ((1.0 - decay) * g.normal_time_constant_s / seconds)
+        decay = math.exp(-seconds / g.creep_time_s)
+        self._load_slow = end + (self._load_slow - start) * decay - ramp * ((1.0 - decay) * g.creep_time_s / seconds)
+
+    def _gel_force(self) -> np.ndarray:
+        """F = -k_0 (q - q_spring) = -(k_inf x + k_1 (x - x_v)): the gel's tangential force on the rig ``[2]`` (N)."""
+        sl = self._shear_index
+        return -self._k0_shear * (self._data.qpos[sl] - self._model.qpos_spring[sl])
+
+    def _normal_force(self, force: np.ndarray) -> float:
+        """N = N0 + kappa_w |F| on the sensing pad (N)."""
+        return self.gel_params.grip_force_n + self.world.rig_wedge_load_ratio * math.hypot(force[0], force[1])
 
     def _apply_slip(self) -> bool:
-        """Coulomb slip of the rig in the gel: move the spring reference so |k delta| <= mu N."""
+        """Coulomb slip of the rig on the gel: move the contact (and the spring reference) so |F| <= mu N."""
         m, d = self._model, self._data
         qx, qy = self._qadr[:2]
         total = d.qpos[[qx, qy]]
         ref = m.qpos_spring[[qx, qy]]
-        elastic, slip = coulomb_slip(total - ref, self.gel_params.shear_stiffness_n_per_m,
-                                     self.gel_params.grip_force_n, self.gel_params.friction_coefficient)
+        # the limit L = mu N with N = N0 + kappa_w L: L = mu N0 / (1 - mu kappa_w); the rig self-locks if mu kappa_w >= 1
+        mu, wedge = self.gel_params.friction_coefficient, self.world.rig_wedge_load_ratio
+        if mu * wedge >= 1.0:
+            return False
+        normal = self.gel_params.grip_force_n / (1.0 - mu * wedge)
+        # slipping by s lowers the deflection x (not the gel's internal x_v): F drops by k_0 s
+        elastic, slip = coulomb_slip(total - ref, self._k0_shear, normal, mu)
         if not np.any(slip):
             return False
         m.qpos_spring[[qx, qy]] = ref + slip
+        self._gel_ref[:2] += slip
         return True
 
     def _gel_state(self) -> _GelState:
-        m, d = self._model, self._data
-        qx, qy, qt = self._qadr
-        ref = m.qpos_spring[[qx, qy]]
-        shear = (d.qpos[[qx, qy]] - ref) * 1e3
-        return _GelState(shear_mm=shear, twist_rad=float(d.qpos[qt]), centre_mm=ref * 1e3)
+        d = self._data
+        ref = self._gel_ref[:2]
+        shear = (d.qpos[self._shear_index] - ref) * 1e3
+        return _GelState(shear_mm=shear, twist_rad=float(d.qpos[self._qadr[2]]) - self._spring0_twist,
+                         centre_mm=ref * 1e3, force_n=self._gel_force())
 
     def _read_markers(self) -> np.ndarray:
         gel = self._gel_state()
-        return self.sensor.observe(gel.shear_mm[None], np.array([gel.twist_rad]), np.array([self._indentation]),
-                                   gel.centre_mm[None], self._data.time)[0]
-
-    def _relax_indentation(self, seconds: float) -> None:
-        z_eq = self.gel_params.indentation_mm
-        self._indentation = z_eq + (self._indentation - z_eq) * math.exp(-seconds / self.gel_params.normal_time_constant_s)
+        # the patch and the indentation follow the load as the viscoelastic gel feels it (it creeps)
+        felt = self._felt_load()
+        patch = self.sensor.contact_patch(felt[:1], felt[None, 1:], gel.centre_mm[None])
+        depth = self.gel_params.indentation_at(felt[:1])
+        return self.sensor.observe(gel.shear_mm[None], np.array([gel.twist_rad]), depth, None, self._data.time,
+                                   patch=patch)[0]
 
     def place_grasp(self, d_m: float, alpha_rad: float, seconds: float = 2.0) -> None:
         """Reposition the grasp point to ``(d, alpha)`` along a polar path, then hold until ``seconds`` pass.
@@ -285,8 +463,12 @@ class CableEnv(MjEnvCommon, EnvBase):
         return self._read_markers() - self._baseline
 
     def gel_force_n(self) -> np.ndarray:
-        """Tangential force the gel exerts on the rig ``[2]`` (N): ``-k_gel * elastic deflection``."""
-        return -self.gel_params.shear_stiffness_n_per_m * self._gel_state().shear_mm * 1e-3
+        """Tangential force the gel exerts on the rig ``[2]`` (N): ``-(k_inf x + k_1 (x - x_v))``, ``-k_inf x`` at rest."""
+        return self._gel_force()
+
+    def normal_force_n(self) -> float:
+        """Normal load on the sensing pad (N): the grip force plus the rig's wedging under the pull."""
+        return self._normal_force(self._gel_force())
 
     def cable_state(self) -> tuple[float, float, float]:
         """Ground truth ``(d [m], alpha [rad], tension [N])`` from the rig's cable attachment."""
@@ -311,21 +493,25 @@ class CableEnv(MjEnvCommon, EnvBase):
         self.sensor.seed(int(self._rng.integers(2**63 - 1)))
         mujoco.mj_resetData(m, d)
         m.qpos_spring[:] = self._spring0
+        self._gel_ref = self._spring0[self._qadr].copy()
+        self._viscous = np.zeros(3)
+        self._chunk_count = 0
+        self._reset_contact()
         ws = self.workspace
         alpha0 = (math.radians(w.start_angle_deg) if w.start_angle_deg is not None
                   else float(self._rng.uniform(ws.alpha_min, ws.alpha_max)))
         base_xy = ws.to_xy(w.baseline_length_m, alpha0)
         self._set_grasp(base_xy)
         mujoco.mj_forward(m, d)
+        self._arm.reset(np.random.default_rng(int(self._rng.integers(2**63 - 1))))
         self.sensor.reset(1)
-        # grip closes on the rig and the gel settles; baseline frames are then averaged (§3.4.2)
-        self._indentation = 0.0
+        # the rig stays gripped between rollouts: the gel is relaxed under the grip load at the slack
+        # baseline pose; baseline frames are then averaged (§3.4.2)
+        self._settle_load()
         self._advance(None, w.settle_s)
-        self._relax_indentation(w.settle_s)
         frames = []
         for _ in range(int(self.gel_params.baseline_frames)):
             self._advance(None, w.step_s)
-            self._relax_indentation(w.step_s)
             frames.append(self._read_markers())
         self._baseline = np.mean(frames, axis=0)
         # move to the start pose (cable minimally stretched) and let it settle
@@ -333,7 +519,6 @@ class CableEnv(MjEnvCommon, EnvBase):
         n_move = max(int(round(w.move_s * w.control_hz * w.interp_chunks)), 1)
         self._advance(ws.path(base_xy, start_xy, n_move), w.move_s)
         self._advance(None, w.settle_s / 2)
-        self._relax_indentation(w.move_s + w.settle_s / 2)
         self._grasp = start_xy
         self._monitor.reset()
         reason = self._monitor.check()
@@ -376,16 +561,59 @@ class CableEnv(MjEnvCommon, EnvBase):
         self._episode_flags(out, reset, bool(unstable[0]) or self._steps >= int(self.world.episode_steps))
         return TensorDict(out, batch_size=[], device=self.device)
 
+    def _executed_path(self, command: np.ndarray) -> tuple[np.ndarray, bool, bool]:
+        """Where the gripper goes this step ``[interp_chunks, 2]`` (m), and whether the workspace / speed bound cut it.
+
+        Exact execution keeps the straight (d, alpha) path to the projected target. Otherwise each
+        chunk's executed displacement is speed-clipped and its end projected onto the workspace (an
+        arm stopped at a bound does not store the lost motion: later chunks move from where it is).
+        """
+        w, ws = self.world, self.workspace
+        chunks = int(w.interp_chunks)
+        if self._arm.exact:
+            target, projected = ws.project(self._grasp + command * w.step_s)
+            return ws.path(self._grasp, target, chunks), projected, False
+        disp = self._arm.displacements(command)
+        limit = w.max_speed_m_per_s * w.step_s / chunks
+        norm2 = disp[:, 0] ** 2 + disp[:, 1] ** 2
+        cut = bool(norm2.max() > limit * limit)
+        if cut:
+            over = norm2 > limit * limit
+            disp[over] *= (limit / np.sqrt(norm2[over]))[:, None]
+        path = np.cumsum(disp, axis=0)
+        path += self._grasp
+        d2 = path[:, 0] ** 2 + path[:, 1] ** 2
+        a = np.arctan2(path[:, 1], path[:, 0])
+        if (d2.min() >= ws.d_min**2 and d2.max() <= ws.d_max**2 and a.min() >= ws.alpha_min
+                and a.max() <= ws.alpha_max):
+            return path, False, cut
+        # a bound acts: chunk by chunk, project onto the sector in (d, alpha); a projection can lengthen
+        # a chord at the inner arc, so the chunk is then pulled back along the (d, alpha) line
+        x, y = float(self._grasp[0]), float(self._grasp[1])
+        projected = False
+        for k in range(chunks):
+            nx, ny = x + float(disp[k, 0]), y + float(disp[k, 1])
+            dk, ak = math.hypot(nx, ny), math.atan2(ny, nx)
+            dc, ac = min(max(dk, ws.d_min), ws.d_max), min(max(ak, ws.alpha_min), ws.alpha_max)
+            if dc != dk or ac != ak:
+                projected = True
+                nx, ny = dc * math.cos(ac), dc * math.sin(ac)
+                if math.hypot(nx - x, ny - y) > limit:
+                    nx, ny = ws.limit_step(np.array([x, y]), np.array([nx, ny]), limit)
+            path[k, 0], path[k, 1] = x, y = nx, ny
+        return path, projected, cut
+
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = check_action(tensordict.get("action", None), (2,), "action")
-        w, ws = self.world, self.workspace
+        w = self.world
         speed = float(np.hypot(action[0], action[1]))
         clipped = speed > w.max_speed_m_per_s
         if clipped:
             action = action * (w.max_speed_m_per_s / speed)
-        target, projected = ws.project(self._grasp + action * w.step_s)
-        path = ws.path(self._grasp, target, int(w.interp_chunks))
+        path, projected, cut = self._executed_path(action)
+        clipped |= cut
         self._advance(path, w.step_s)
+        target = path[-1]
         applied = (target - self._grasp) / w.step_s
         self._grasp = target
         self._steps += 1
@@ -393,7 +621,6 @@ class CableEnv(MjEnvCommon, EnvBase):
         slipped = False
         if reason is None:
             slipped = self._apply_slip()
-            self._relax_indentation(w.step_s)
         else:
             log.warning("CableEnv: truncating episode at step %d: MuJoCo instability (%s)", self._steps, reason)
         flag = lambda b: np.array([bool(b)])  # noqa: E731

@@ -55,3 +55,24 @@ class PolarWorkspace:
         d = d0 + (d1 - d0) * s
         a = a0 + (a1 - a0) * s
         return np.stack([d * np.cos(a), d * np.sin(a)], axis=-1)
+
+    def limit_step(self, start_xy: np.ndarray, end_xy: np.ndarray, max_len: float) -> np.ndarray:
+        """``end_xy`` pulled back along the (d, alpha) line from ``start_xy`` until the chord is <= ``max_len``.
+
+        Both points inside the sector give a point inside it (the sector is convex in (d, alpha)).
+        """
+        start = np.asarray(start_xy, dtype=np.float64)
+        end = np.asarray(end_xy, dtype=np.float64)
+        chord = float(np.hypot(*(end - start)))
+        if chord <= max_len:
+            return end
+        d0, a0 = self.to_polar(start)
+        d1, a1 = self.to_polar(end)
+        s = max_len / chord
+        for _ in range(16):
+            p = self.to_xy(d0 + (d1 - d0) * s, a0 + (a1 - a0) * s)
+            length = float(np.hypot(*(p - start)))
+            if length <= max_len:
+                return p
+            s *= max_len / length * (1 - 1e-9)
+        return start

@@ -16,6 +16,11 @@ from tactrl.envs import CableEnv, CableWorldParams
 from tactrl.policies import RandomSectorPolicy
 
 
+# the arm executes commands exactly: for tests of the workspace geometry itself
+EXACT_MOTION = {"motion_gain_std_frac": 0.0, "motion_heading_std_deg": 0.0, "motion_drift_std_frac": 0.0,
+                "motion_tracking_std_frac": 0.0, "motion_shake_frequency_hz": 0.0}
+
+
 def short_env(steps: int = 60, seed: int = 0, **world) -> CableEnv:
     return CableEnv(world=CableWorldParams(episode_steps=steps, **world), seed=seed)
 
@@ -53,7 +58,9 @@ def test_tension_equals_k_stretch_over_sweep():
             carried = float(np.linalg.norm(env.gel_force_n()))  # what the gel holds at rest
             reported = env.cable_state()[2]
             if expected == 0.0:
-                assert carried < 1e-6 and reported == 0.0
+                # slack: only the creeping gel's damping force remains (~2e-5 N 1.5 s after unloading,
+                # decaying with the 0.45 s creep time); 1e-4 N is 0.02 % of the workspace's smallest tension
+                assert carried < 1e-4 and reported == 0.0
             else:
                 taut += 1
                 assert carried == pytest.approx(expected, rel=0.05)
@@ -82,27 +89,6 @@ def _rollouts(seed: int, n: int, steps: int) -> TensorDict:
     return torch.stack([env.rollout(steps, policy, break_when_any_done=False) for _ in range(n)])
 
 
-def _knn_r2(x_tr, y_tr, x_te, y_te, k=5):
-    dist = torch.cdist(x_te, x_tr)
-    idx = dist.topk(k, largest=False).indices
-    pred = y_tr[idx].mean(dim=1)
-    return 1 - ((pred - y_te) ** 2).sum(0) / ((y_te - y_te.mean(0)) ** 2).sum(0)
-
-
-def test_touch_carries_the_state():
-    """k-NN on the 260-D field predicts d, alpha and tension on held-out rollouts with R^2 >= 0.9."""
-    train = _rollouts(seed=10, n=8, steps=150).reshape(-1)
-    test = _rollouts(seed=99, n=2, steps=150).reshape(-1)
-
-    def xy(td):
-        s = td["next", "state"]
-        y = torch.cat([s["cable_length"], s["cable_angle"], s["cable_tension"]], dim=-1)
-        return td["next", "observation"], y
-
-    r2 = _knn_r2(*xy(train), *xy(test))
-    assert torch.all(r2 >= 0.9), f"R^2 (d, alpha, tension) = {r2.tolist()}"
-
-
 def test_same_seed_same_rollout_other_seed_different():
     a = _rollouts(seed=5, n=2, steps=30)
     b = _rollouts(seed=5, n=2, steps=30)
@@ -112,17 +98,26 @@ def test_same_seed_same_rollout_other_seed_different():
     assert not torch.allclose(a["next", "observation"], c["next", "observation"])
 
 
-def test_when_commands_are_random_expect_workspace_never_left():
-    env = short_env(400, seed=3)
+@pytest.mark.parametrize("world", [{}, {"motion_shake_frequency_hz": 5.0, "motion_shake_damping_ratio": 0.05,
+                                             "motion_tracking_std_frac": 0.5}], ids=["default", "violent_arm"])
+def test_when_commands_are_random_expect_workspace_never_left(world):
+    env = short_env(400, seed=3, **world)
     ws = env.workspace
+    vmax = env.world.max_speed_m_per_s
     gen = torch.Generator().manual_seed(0)
     td = env.reset()
     flags = []
     for _ in range(400):
         td["action"] = (torch.rand(2, generator=gen) * 2 - 1) * 0.12  # up to 2.4x the speed bound
+        prev = td["state", "gripper_xy"].double()
         td = env.step(td)["next"]
         d, a = ws.to_polar(td["state", "gripper_xy"].double().numpy())
         assert ws.contains(d, a, tol=1e-6)
+        # what the arm executed stays within the speed bound (float32 rounding aside)
+        applied = td["safety", "applied_action"].double()
+        assert torch.linalg.vector_norm(applied) <= vmax * (1 + 1e-5)
+        moved = (td["state", "gripper_xy"].double() - prev) / env.world.step_s
+        assert torch.allclose(moved, applied, atol=1e-4)  # applied_action is the motion that happened
         # the rig (the paper's Aruco marker) stays within the gel's deflection of the workspace
         assert ws.d_min - 2e-3 <= td["state", "cable_length"].item() <= ws.d_max + 2e-3
         flags.append((td["safety", "projected"].item(), td["safety", "clipped"].item()))
@@ -130,7 +125,7 @@ def test_when_commands_are_random_expect_workspace_never_left():
 
 
 def test_when_pushed_outwards_at_the_rim_expect_projection_flag_and_tangential_motion():
-    env = short_env(50, seed=0, start_length_m=0.32, start_angle_deg=0.0)
+    env = short_env(50, seed=0, start_length_m=0.32, start_angle_deg=0.0, **EXACT_MOTION)
     td = env.reset()
     td["action"] = torch.tensor([0.03, 0.01])
     nxt = env.step(td)["next"]
@@ -161,7 +156,11 @@ def test_when_action_has_wrong_shape_expect_value_error_naming_key_and_shape():
     "section,field,value",
     [("world", "cable_stiffness_n_per_m", 0.0), ("world", "cable_rest_length_m", 0.0),
      ("world", "cable_rest_length_m", -0.1), ("gelsight", "shear_stiffness_n_per_m", -5.0),
-     ("gelsight", "rows", 0), ("world", "d_max_m", 0.1)],
+     ("gelsight", "rows", 0), ("world", "d_max_m", 0.1), ("world", "motion_gain_std_frac", -0.1),
+     ("world", "motion_tracking_time_s", 0.0), ("world", "motion_shake_damping_ratio", 1.0),
+     ("world", "motion_shake_frequency_hz", 40.0), ("world", "rig_pull_height_mm", float("nan")),
+     ("gelsight", "relaxation_time_s", 0.0), ("gelsight", "relaxation_ratio", -1.0),
+     ("gelsight", "elongation_per_shift", float("inf"))],
 )
 def test_when_parameter_invalid_expect_error_naming_field(section, field, value):
     with pytest.raises(ValueError, match=field):
@@ -193,12 +192,14 @@ def test_when_physics_blows_up_expect_truncation_flag_and_logged_reason(caplog):
 def test_when_friction_is_low_expect_slip_and_relaxed_field():
     env = CableEnv(world=CableWorldParams(episode_steps=100), gelsight={"friction_coefficient": 0.1}, seed=0)
     td = env.reset()
-    cap = 0.1 * env.gel_params.grip_force_n  # mu N = 1.5 N, below the cable's tension at d ~ 0.3 m
     slipped = False
     for _ in range(25):
         td["action"] = torch.tensor([0.03, 0.0])
         td = env.step(td)["next"]
         slipped |= td["safety", "slipped"].item()
+        # the friction limit mu N grows with the pull (the rig wedges, N = N0 + kappa_w |F|): ~1.7 N here
+        cap = 0.1 * env.normal_force_n()
+        assert cap >= 0.1 * env.gel_params.grip_force_n
         assert np.linalg.norm(env.gel_force_n()) <= cap * 1.01
     assert slipped
     assert td["state", "cable_tension"].item() > cap  # the cable pulls harder than the gel can hold

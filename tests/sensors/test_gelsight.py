@@ -6,6 +6,11 @@ import pytest
 from tactrl.sensors import GelSightModel, GelSightParams, coulomb_slip, marker_grid_mm
 
 
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z component of the cross product of planar vectors ``[N, 2]``."""
+    return a[:, 0] * b[:, 1] - a[:, 1] * b[:, 0]
+
+
 def quiet(**kw) -> GelSightParams:
     return GelSightParams(noise_std_mm=0.0, oscillation_amplitude_mm=0.0, **kw)
 
@@ -37,7 +42,7 @@ def test_twist_gives_a_rotational_field():
     rel = model.markers_mm
     r = np.linalg.norm(rel, axis=-1)
     keep = r > 1e-6
-    tangential = np.cross(rel[keep], u[keep]) / r[keep]  # + for counter-clockwise
+    tangential = _cross(rel[keep], u[keep]) / r[keep]  # + for counter-clockwise
     radial = np.einsum("ij,ij->i", rel[keep], u[keep]) / r[keep]
     assert np.all(tangential > 0)
     # for a small rotation the radial part is second order: |radial| ~ theta/2 |tangential|
@@ -51,7 +56,7 @@ def test_normal_load_gives_a_radial_outward_field():
     r = np.linalg.norm(rel, axis=-1)
     keep = r > 1e-6
     radial = np.einsum("ij,ij->i", rel[keep], u[keep]) / r[keep]
-    tangential = np.cross(rel[keep], u[keep]) / r[keep]
+    tangential = _cross(rel[keep], u[keep]) / r[keep]
     assert np.all(radial > 0)
     np.testing.assert_allclose(tangential, 0.0, atol=1e-12)
 
@@ -129,3 +134,78 @@ def test_when_parameter_invalid_expect_error_naming_field(field, value):
 def test_when_observe_before_reset_expect_clear_error():
     with pytest.raises(RuntimeError, match="reset"):
         GelSightModel().observe(np.zeros((1, 2)), 0.0, 0.0, None, 0.0)
+
+
+def test_hertz_patch_radius_and_indentation_follow_the_load():
+    p = quiet()
+    model = GelSightModel(p)
+    loads = np.array([7.5, 15.0, 30.0, 60.0])
+    patch = model.contact_patch(loads)
+    # Hertz: a ~ N^(1/3), z ~ N^(2/3), equal to a0, z0 at the grip force
+    np.testing.assert_allclose(patch.radius_mm, p.contact_radius_mm * (loads / p.grip_force_n) ** (1 / 3), rtol=1e-12)
+    np.testing.assert_allclose(p.indentation_at(loads), p.indentation_mm * (loads / p.grip_force_n) ** (2 / 3),
+                               rtol=1e-12)
+    np.testing.assert_allclose(patch.centre_mm, 0.0)
+    fixed = GelSightModel(quiet(load_dependent_patch=False)).contact_patch(loads)
+    np.testing.assert_allclose(fixed.radius_mm, p.contact_radius_mm)
+
+
+def test_pressure_centre_is_moment_over_load_and_stays_inside_the_patch():
+    model = GelSightModel(quiet())
+    n = 15.0
+    small = model.contact_patch(n, np.array([[0.03, -0.04]]))  # P / N = 3.3 um
+    # e = (a/2) tanh(|P| / (N a/2)) -> P / N for small tilts (relative error ~ (e / (a/2))^2 / 3 ~ 1e-6)
+    np.testing.assert_allclose(small.centre_mm[0], np.array([0.03, -0.04]) / n, rtol=1e-5)
+    big = model.contact_patch(n, np.array([[600.0, 0.0]]))
+    a = big.radius_mm[0]
+    assert 0.49 * a < big.centre_mm[0, 0] <= 0.5 * a and big.centre_mm[0, 1] == 0.0
+    np.testing.assert_allclose(big.axis[0], [1.0, 0.0])
+    assert big.elongation[0] == pytest.approx(model.params.elongation_per_shift * big.centre_mm[0, 0] / a)
+
+
+def test_elongated_patch_moves_rigidly_further_along_its_axis_than_across():
+    model = GelSightModel(quiet(elongation_per_shift=2.0))
+    patch = model.contact_patch(15.0, np.array([[0.0, 30.0]]))  # pull along +y: shift 1.1 mm, eps 0.8
+    eps, a = patch.elongation[0], patch.radius_mm[0]
+    assert eps > 0.5
+    u = model.field(np.array([[0.4, 0.0]]), 0.0, 0.0, patch=patch)[0]
+    rel = model.markers_mm - patch.centre_mm[0]
+    along, across = np.abs(rel[:, 1]), np.abs(rel[:, 0])
+    rigid = np.isclose(u[:, 0], 0.4, rtol=0, atol=1e-12)  # markers inside the patch move with the rig
+    assert rigid.any()
+    # the rigid region reaches a (1 + eps) along the axis and only a / (1 + eps) across it
+    assert along[rigid].max() > a
+    assert across[rigid].max() < a / (1 + eps) + 1e-9
+
+
+def test_field_shape_changes_with_the_load_not_only_its_scale():
+    model = GelSightModel(quiet())
+    shear = np.array([[0.5, 0.2]])
+    light = model.field(shear, 0.01, 0.75, patch=model.contact_patch(15.0, np.array([[3.0, 1.2]])))[0].ravel()
+    heavy = model.field(shear, 0.01, 0.75, patch=model.contact_patch(25.0, np.array([[18.0, 7.2]])))[0].ravel()
+    scale = heavy @ light / (light @ light)
+    residual = np.linalg.norm(heavy - scale * light) / np.linalg.norm(heavy)
+    assert residual > 0.1  # the patch grew and moved: no rescaling of the light field explains the heavy one
+    # without a load-dependent patch or a pressure moment the same deflection gives the same field
+    flat = GelSightModel(quiet(load_dependent_patch=False))
+    f1 = flat.field(shear, 0.01, 0.75, patch=flat.contact_patch(15.0))
+    f2 = flat.field(shear, 0.01, 0.75, patch=flat.contact_patch(25.0))
+    np.testing.assert_allclose(f1, f2)
+    np.testing.assert_allclose(f1, flat.field(shear, 0.01, 0.75), atol=1e-15)  # = the default round patch
+
+
+def test_decay_lengths_grow_with_the_patch():
+    model = GelSightModel(quiet())
+    shear = np.array([[0.5, 0.0]])
+    far = np.linalg.norm(model.markers_mm, axis=-1) > 8.0
+    u_small = model.field(shear, 0.0, 0.0, patch=model.contact_patch(15.0))[0]
+    u_big = model.field(shear, 0.0, 0.0, patch=model.contact_patch(40.0))[0]
+    assert np.all(np.linalg.norm(u_big[far], axis=-1) > np.linalg.norm(u_small[far], axis=-1))
+
+
+def test_standard_linear_solid_creep_and_instant_fraction():
+    p = GelSightParams(relaxation_ratio=0.5, relaxation_time_s=0.3)
+    # under a held load the deflection jumps to 1 / (1 + r1) of its relaxed value and creeps with tau (1 + r1)
+    assert p.instant_fraction == pytest.approx(2 / 3)
+    assert p.creep_time_s == pytest.approx(0.45)
+    assert GelSightParams(relaxation_ratio=0.0).instant_fraction == 1.0
