@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import importlib.util
+import io
 import json
 import subprocess
 import sys
@@ -16,9 +19,23 @@ from .conftest import make_episodes
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def _load_mcap_info():
+    spec = importlib.util.spec_from_file_location("mcap_info", ROOT / "tools" / "mcap_info.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+MCAP_INFO = _load_mcap_info()
+
+
 def _info(*args):
-    return subprocess.run([sys.executable, str(ROOT / "tools" / "mcap_info.py"), *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+    """``tools/mcap_info.py ARGS`` in this process (its ``main``; the ``__main__`` wrapper is run as a command in
+    the broken-pipe test): ``(returncode, stdout, stderr)``."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = MCAP_INFO.main([str(a) for a in args])
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
 
 
 def test_mcap_info_tells_complete_from_recoverable_and_recovers(tmp_path):
