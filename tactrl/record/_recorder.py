@@ -96,9 +96,9 @@ class _Channel:
     shape: tuple[int, ...]          # per step
     axis: int | None                # multi-rate sample axis
     step_bytes: int                 # wire bytes per step
-    msg_bytes: int                  # wire bytes per message
-    heads: tuple[bytes, ...]        # (sample field +) shape + data header, per sample (one if not multirate)
-    offsets_ns: tuple[int, ...]
+    parts: tuple[tuple[bytes, int, int, int], ...]  # per message of a step: constant head (sample field, shape,
+    #                                 data header), log-time offset (ns), its bytes' span in the step's bytes
+    part_bytes: int                 # the heads' and data bytes of one step's messages
     log: Callable[[bytes, int], None]
 
 
@@ -369,10 +369,12 @@ class Recorder:
             first = -(n - 1) if mr.align == "end" else 0
             offsets = tuple(int(round((first + j) / mr.rate_hz * 1e9)) for j in range(n))
             extra = dict(sample_axis=axis, rate_hz=mr.rate_hz)
-        head = tensor_head(msg_shape, step_bytes // max(n, 1))
-        heads = tuple(TensorView(sample=j).SerializeToString() + head for j in range(n)) if mr is not None else (head,)
+        nb = step_bytes // max(n, 1)
+        head = tensor_head(msg_shape, nb)
+        heads = [TensorView(sample=j).SerializeToString() + head for j in range(n)] if mr is not None else [head]
+        parts = tuple((h, off, j * nb, (j + 1) * nb) for j, (h, off) in enumerate(zip(heads, offsets)))
         logger = self._sink.channel(topic, schema, channel_metadata(key, role, t.dtype, shape, **extra))
-        ch = _Channel(key, topic, t.dtype, shape, axis, step_bytes, step_bytes // max(n, 1), heads, offsets, logger)
+        ch = _Channel(key, topic, t.dtype, shape, axis, step_bytes, parts, sum(map(len, heads)) + step_bytes, logger)
         self._channels[(role, key)] = ch
         return ch
 
@@ -506,7 +508,7 @@ class Recorder:
         self._next_episode += 1
         self.stats.episodes += 1
         log0 = base + int(t0_ns)
-        if log0 + min((c.offsets_ns[0] for g in groups.values() for c, _, _ in g), default=0) < 0:
+        if log0 + min((c.parts[0][1] for g in groups.values() for c, _, _ in g if c.parts), default=0) < 0:
             raise RecordingError(f"log_time {log0} ns is before the epoch (time key {self.time_key}, "
                                  f"timeline={self.timeline!r}); use timeline='episodes'", path=self.path)
         self._marker(log0, Episode(episode=stream.episode, event="begin", stream=row, base_ns=base,
@@ -527,17 +529,17 @@ class Recorder:
             plan = [(c, ra[row, a:b], 0) for c, ra, _ in groups["state"]]
         plan = [(c, memoryview(np.ascontiguousarray(v)).cast("B"), j0, len(v)) for c, v, j0 in plan]
         s0, base, n_msgs, n_bytes, last = stream.step + 1 - cont, stream.base_ns, 0, 0, 0
-        for j in range(len(t_ns)):
+        last_off = max((p[1] for c, *_ in plan for p in c.parts[-1:]), default=0)
+        for j in range(len(t_ns)):  # the hot loop: one foxglove log call per message, nothing else per message
             pre, t_log = TensorView(episode=stream.episode, step=s0 + j).SerializeToString(), base + int(t_ns[j])
             for c, mv, j0, n in plan:
                 if 0 <= j - j0 < n:
-                    o, nb = (j - j0) * c.step_bytes, c.msg_bytes
-                    for s, (head, off) in enumerate(zip(c.heads, c.offsets_ns)):
-                        data = pre + head + mv[o + s * nb:o + (s + 1) * nb]
-                        c.log(data, t_log + off)
-                        n_bytes += len(data)
-                    n_msgs += len(c.heads)
-                    last = max(last, t_log + c.offsets_ns[-1])
+                    o = (j - j0) * c.step_bytes
+                    for head, off, lo, hi in c.parts:
+                        c.log(pre + head + mv[o + lo:o + hi], t_log + off)
+                    n_msgs += len(c.parts)
+                    n_bytes += len(pre) * len(c.parts) + c.part_bytes
+            last = max(last, t_log + last_off)
         self.stats.messages += n_msgs
         self.stats.payload_bytes += n_bytes
         stream.step, stream.last_ns = s0 + len(t_ns) - 1, base + int(t_ns[-1])
