@@ -2,10 +2,10 @@
 
 from __future__ import annotations
 
-import re
 import subprocess
 from functools import lru_cache
 from pathlib import Path
+from xml.etree import ElementTree
 
 
 @lru_cache(maxsize=1)
@@ -23,9 +23,6 @@ def git_revision() -> dict[str, str]:
         return {"revision": "unknown", "dirty": "unknown"}
 
 
-_INCLUDE = re.compile(r"<include\s+[^>]*file\s*=\s*\"([^\"]+)\"")
-
-
 def mjcf_files(model_path: str | Path) -> list[Path]:
     """``model_path`` and every file it ``<include>``s (recursively, relative to the including file)."""
     seen: list[Path] = []
@@ -34,7 +31,7 @@ def mjcf_files(model_path: str | Path) -> list[Path]:
         p = todo.pop(0)
         if p not in seen and p.is_file():
             seen.append(p)
-            todo += [(p.parent / inc).resolve() for inc in _INCLUDE.findall(p.read_text(errors="replace"))]
+            todo += [(p.parent / i.get("file", "")).resolve() for i in ElementTree.parse(p).getroot().iter("include")]
     return seen
 
 

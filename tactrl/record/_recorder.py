@@ -74,8 +74,12 @@ class MultiRate:
 
     @classmethod
     def of(cls, v: Any) -> MultiRate:
-        return v if isinstance(v, MultiRate) else cls(int(v["axis"]), float(v["rate_hz"]), str(v.get("align", "end"))) \
-            if isinstance(v, Mapping) else cls(int(v[0]), float(v[1]))
+        """A :class:`MultiRate`, a ``{"axis", "rate_hz"[, "align"]}`` mapping or an ``(axis, rate_hz)`` pair."""
+        if isinstance(v, MultiRate):
+            return v
+        if isinstance(v, Mapping):
+            return cls(int(v["axis"]), float(v["rate_hz"]), str(v.get("align", "end")))
+        return cls(int(v[0]), float(v[1]))
 
 
 @dataclass

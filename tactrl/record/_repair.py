@@ -57,10 +57,9 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
     out_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_path.with_name(f".{out_path.name}.tmp")
     sids, ids, events = {}, {}, {"begin": set(), "end": set()}
-    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
     try:
         with open(tmp, "wb") as fh:
-            w = Writer(fh, chunk_size=chunk_size, compression=comp)
+            w = Writer(fh, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
             w.start(profile="", library="tactrl recover")
             n_msgs = 0
             for msg, _ in scan(path, report):
