@@ -10,6 +10,9 @@
     chunk size and compression, same run;
 (b) ``collect_episodes`` steps/s with the recorder hook on vs off (same seed; best of ``--repeats``,
     alternating), and the overhead ``1 - on/off``.
+Every figure comes twice: per wall second (``value``, ``reference``) and per CPU second of this process, all
+its threads (``cpu_value``, ``cpu_reference``; foxglove-sdk compresses on a thread of its own): on a shared,
+loaded machine the wall clock mostly measures the other processes, the CPU seconds what the code costs.
 Goals (issue 10): >= 50 MB/s on the cable data, <= 5 % collection overhead. One JSON line per measurement.
 """
 
@@ -21,6 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
 import torch
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
@@ -98,15 +102,20 @@ def biotac_batch(episodes: int, steps: int) -> tuple[TensorDict, dict]:
     return td, {"tactile/pac": {"axis": -1, "rate_hz": 2200.0}}
 
 
-def time_recorder(cls, td: TensorDict, path: Path, multirate: dict | None) -> tuple[float, int, int]:
-    t0 = time.perf_counter()
+def clock() -> np.ndarray:
+    """(wall, CPU) seconds: ``perf_counter`` and this process's CPU time over all its threads."""
+    return np.array([time.perf_counter(), time.process_time()])
+
+
+def time_recorder(cls, td: TensorDict, path: Path, multirate: dict | None) -> tuple[np.ndarray, int, int]:
+    t0 = clock()
     with cls(path, multirate=multirate, handle_signals=False) as rec:
         rec.write(td)
-    return time.perf_counter() - t0, rec.stats.payload_bytes, rec.stats.messages
+    return clock() - t0, rec.stats.payload_bytes, rec.stats.messages
 
 
-def time_bare_writers(src: Path, dst: Path) -> tuple[float, float, int]:
-    """Seconds for mcap's Writer and for foxglove-sdk to write ``src``'s messages (same chunking, zstd)."""
+def time_bare_writers(src: Path, dst: Path) -> tuple[np.ndarray, np.ndarray, int]:
+    """(wall, CPU) seconds for mcap's Writer and for foxglove-sdk to write ``src``'s messages (same chunking, zstd)."""
     import foxglove
     from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
@@ -114,7 +123,7 @@ def time_bare_writers(src: Path, dst: Path) -> tuple[float, float, int]:
         r = make_reader(f)
         summary = r.get_summary()
         msgs = [(m.channel_id, m.log_time, m.data) for _, _, m in r.iter_messages(log_time_order=False)]
-    t0 = time.perf_counter()
+    t0 = clock()
     with open(dst, "wb") as fh:
         w = Writer(fh, chunk_size=64 * 1024, compression=CompressionType.ZSTD)
         w.start()
@@ -124,9 +133,9 @@ def time_bare_writers(src: Path, dst: Path) -> tuple[float, float, int]:
         for cid, t, data in msgs:
             w.add_message(cid, t, data, t)
         w.finish()
-    t_mcap = time.perf_counter() - t0
+    t_mcap = clock() - t0
     dst.unlink()
-    t0 = time.perf_counter()
+    t0 = clock()
     ctx = foxglove.Context()
     writer = foxglove.open_mcap(dst, context=ctx, writer_options=MCAPWriteOptions(
         chunk_size=64 * 1024, compression=MCAPCompression.Zstd))
@@ -136,22 +145,23 @@ def time_bare_writers(src: Path, dst: Path) -> tuple[float, float, int]:
     for cid, t, data in msgs:
         logs[cid](data, t)
     writer.close()
-    t_fox = time.perf_counter() - t0
+    t_fox = clock() - t0
     dst.unlink()
     return t_mcap, t_fox, sum(len(d) for _, _, d in msgs)
 
 
-def collection(steps: int, episodes: int, record_to: Path | None, cls=Recorder) -> float:
+def collection(steps: int, episodes: int, record_to: Path | None, cls=Recorder) -> np.ndarray:
+    """Steps per (wall, CPU) second of a collection, recording to ``record_to`` (None: no recorder)."""
     hooks, rec = [], None
     if record_to is not None:
         rec = cls(record_to, handle_signals=False)
         hooks = [rec.write]
-    t0 = time.perf_counter()
+    t0 = clock()
     stats = collect_episodes(lambda: CableEnv(world=CableWorldParams(episode_steps=steps)), RandomSectorPolicy(seed=0),
                              episodes=episodes, episode_steps=steps, step_s=0.2, hooks=hooks, progress=False, seed=0)
     if rec is not None:
         rec.close()
-    return stats.pairs / (time.perf_counter() - t0)
+    return stats.pairs / (clock() - t0)
 
 
 def main() -> None:
@@ -170,21 +180,24 @@ def main() -> None:
         datasets = [("cable", cable, None), ("cable_markers_only", markers, None),
                     ("biotac_synthetic", *biotac_batch(a.episodes, a.steps * 20))]
         for name, td, mr in datasets:
-            best = {"after": float("inf"), "before": float("inf"), "mcap": float("inf"), "foxglove": float("inf")}
+            best = {k: np.full(2, np.inf) for k in ("after", "before", "mcap", "foxglove")}  # (wall, CPU) s
             for _ in range(a.repeats):  # alternating, side by side
                 dt, payload, n_msgs = time_recorder(Recorder, td, tmp / f"{name}.mcap", mr)
-                best["after"] = min(best["after"], dt)
+                best["after"] = np.minimum(best["after"], dt)
                 dt_b, payload_b, _ = time_recorder(BeforeRecorder, td, tmp / f"{name}_before.mcap", mr)
-                best["before"] = min(best["before"], dt_b)
+                best["before"] = np.minimum(best["before"], dt_b)
                 t_mcap, t_fox, raw_payload = time_bare_writers(tmp / f"{name}.mcap", tmp / f"{name}_raw.mcap")
-                best["mcap"], best["foxglove"] = min(best["mcap"], t_mcap), min(best["foxglove"], t_fox)
+                best["mcap"], best["foxglove"] = np.minimum(best["mcap"], t_mcap), np.minimum(best["foxglove"], t_fox)
             assert raw_payload == payload == payload_b  # the same messages
             for which, ref in (("after", "before"), ("foxglove", "mcap")):
-                v, r = payload / best[which] / 1e6, payload / best[ref] / 1e6
+                (v, cv), (r, cr) = payload / best[which] / 1e6, payload / best[ref] / 1e6
                 print(json.dumps({
                     "figure": "recorder_payload_throughput" if which == "after" else "bare_writer_throughput",
-                    "data": name, "value": round(v, 2), "unit": "MB/s", "messages_per_s": round(n_msgs / best[which]),
-                    "reference": round(r, 2), "reference_messages_per_s": round(n_msgs / best[ref]),
+                    "data": name, "value": round(v, 2), "unit": "MB/s", "messages_per_s": round(n_msgs / best[which][0]),
+                    "reference": round(r, 2), "reference_messages_per_s": round(n_msgs / best[ref][0]),
+                    "cpu_value": round(cv, 2), "cpu_reference": round(cr, 2), "cpu_ratio": round(cv / cr, 3),
+                    "cpu_us_per_message": round(best[which][1] / n_msgs * 1e6, 2),
+                    "reference_cpu_us_per_message": round(best[ref][1] / n_msgs * 1e6, 2),
                     "reference_name": "Recorder on mcap.writer.Writer (before)" if ref == "before" else "mcap.writer.Writer",
                     "name": "Recorder on foxglove-sdk (after)" if which == "after" else "foxglove-sdk open_mcap",
                     "ratio": round(v / r, 3), "goal": ">= 50 MB/s (cable)", "messages": n_msgs,
@@ -195,15 +208,17 @@ def main() -> None:
             runs["off"].append(collection(a.steps, a.episodes, None))
             runs["after"].append(collection(a.steps, a.episodes, tmp / f"collect{i}.mcap"))
             runs["before"].append(collection(a.steps, a.episodes, tmp / f"collect_before{i}.mcap", BeforeRecorder))
-        off = max(runs["off"])
+        off = np.max(runs["off"], axis=0)  # best (wall, CPU) steps per second
         for which in ("after", "before"):
-            on = max(runs[which])
-            print(json.dumps({"figure": "collection_throughput_recorder_on", "recorder": which, "value": round(on, 1),
-                              "unit": "steps/s", "reference": round(off, 1), "reference_name": "recorder off",
-                              "ratio": round(on / off, 4), "overhead": round(1 - on / off, 4),
-                              "goal": "overhead <= 0.05", "episodes": a.episodes, "steps": a.steps,
-                              "repeats": {k: [round(x, 1) for x in v] for k, v in runs.items()}}), flush=True)
-
+            on = np.max(runs[which], axis=0)
+            print(json.dumps({"figure": "collection_throughput_recorder_on", "recorder": which, "value": round(on[0], 1),
+                              "unit": "steps/s", "reference": round(off[0], 1), "reference_name": "recorder off",
+                              "ratio": round(on[0] / off[0], 4), "overhead": round(1 - on[0] / off[0], 4),
+                              "cpu_value": round(on[1], 1), "cpu_reference": round(off[1], 1),
+                              "cpu_overhead": round(1 - on[1] / off[1], 4), "goal": "overhead <= 0.05",
+                              "episodes": a.episodes, "steps": a.steps,
+                              "repeats": {k: [round(float(x[0]), 1) for x in v] for k, v in runs.items()},
+                              "cpu_repeats": {k: [round(float(x[1]), 1) for x in v] for k, v in runs.items()}}), flush=True)
 
 if __name__ == "__main__":
     main()
