@@ -1,0 +1,16 @@
+"""Black-box policy search over Gaussian search distributions: MORE (dissertation §2.4.2) and a
+CMA-ES baseline behind the same ask/tell interface (maximising reward)."""
+
+from ._errors import SearchError
+from ._gaussian import gaussian_entropy, gaussian_kl
+from ._more import MORE
+from ._surrogate import QuadraticFit, fit_quadratic
+
+__all__ = [
+    "MORE",
+    "QuadraticFit",
+    "SearchError",
+    "fit_quadratic",
+    "gaussian_entropy",
+    "gaussian_kl",
+]
