@@ -3,10 +3,12 @@ CMA-ES baseline behind the same ask/tell interface (maximising reward)."""
 
 from ._errors import SearchError
 from ._gaussian import gaussian_entropy, gaussian_kl
+from ._cmaes import CMAES
 from ._more import MORE
 from ._surrogate import QuadraticFit, fit_quadratic
 
 __all__ = [
+    "CMAES",
     "MORE",
     "QuadraticFit",
     "SearchError",
