@@ -141,6 +141,41 @@ class FlipDemosRecipeConfig:
     flip: FlipDemosConfig = field(default_factory=FlipDemosConfig)
 
 
+# ---- search ----
+@dataclass
+class MORESearchConfig:
+    """``conf/search/more.yaml``: :class:`tactrl.search.MORE` (the recipe passes ``mean`` and ``cov``).
+
+    Checked at start by :func:`tactrl.search.check_search_config` (ranges, agreement), naming the key.
+    """
+
+    _target_: str = "tactrl.search.MORE"
+    epsilon: float = 0.1  # §2.5.2: KL bound per update (nats)
+    beta: float = 0.075  # §2.5.2: entropy loss per update (nats): H(π) >= H(q) - β (tactrl/search/_more.py)
+    initial_pool: int = 40  # §2.5.2: 40 rollouts from the initial distribution fill the sample buffer
+    samples_per_update: int = 5  # §2.5.2: then an update every five rollouts
+    pool_size: int = 40  # §2.5.2: the buffer of 40 (most recent samples; oldest dropped first)
+    surrogate: str = "full"  # full | diagonal quadratic
+    ridge: float | None = None  # null: penalty chosen by leave-one-out error
+    reward_transform: str = "standardize"  # standardize | rank
+    curvature: str = "project"  # project (clip convex directions) | constrain (eta > 2 lambda_max)
+    seed: int | None = None  # null: the recipe's seed or OS entropy
+
+
+@dataclass
+class CMAESSearchConfig:
+    """``conf/search/cmaes.yaml``: :class:`tactrl.search.CMAES`, the baseline on the same budget."""
+
+    _target_: str = "tactrl.search.CMAES"
+    popsize: int | None = None  # null: pycma's 4 + floor(3 ln D) (13 for the 30-D DMP weights)
+    seed: int | None = None
+
+
+def register_search_configs(cs: ConfigStore) -> None:
+    cs.store(group="search", name="more_schema", node=MORESearchConfig)
+    cs.store(group="search", name="cmaes_schema", node=CMAESSearchConfig)
+
+
 _REGISTERED = False
 
 
@@ -157,11 +192,14 @@ def register_configs() -> ConfigStore:
         cs.store(group="env", name="page_flip_schema", node=PageFlipEnvConfig)
         cs.store(name="flip_demos_schema", node=FlipDemosRecipeConfig)
         cs.store(name="replay_schema", node=ReplayRecipeConfig)
+        register_search_configs(cs)  # search
         _REGISTERED = True
     return cs
 
 
 __all__ = [
+    "CMAESSearchConfig",
+    "MORESearchConfig",
     "FlipDemosConfig",
     "FlipDemosRecipeConfig",
     "PageFlipEnvConfig",
