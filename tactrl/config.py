@@ -155,7 +155,7 @@ class MORESearchConfig:
     initial_pool: int = 40  # §2.5.2: 40 rollouts from the initial distribution fill the sample buffer
     samples_per_update: int = 5  # §2.5.2: then an update every five rollouts
     pool_size: int = 40  # §2.5.2: the buffer of 40 (most recent samples; oldest dropped first)
-    surrogate: str = "full"  # full | diagonal quadratic
+    surrogate: str = "auto"  # auto | full | diagonal | isotropic curvature (auto: leave-one-out choice)
     ridge: float | None = None  # null: penalty chosen by leave-one-out error
     reward_transform: str = "standardize"  # standardize | rank
     curvature: str = "project"  # project (clip convex directions) | constrain (eta > 2 lambda_max)

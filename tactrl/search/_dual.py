@@ -153,8 +153,8 @@ def _bracket(at: np.ndarray, lam: np.ndarray, epsilon: float, beta: float, eta_l
 def solve_dual(at: np.ndarray, lam: np.ndarray, epsilon: float, beta: float) -> DualSolution:
     """Minimise g over η > η_min, ω ≥ 0 with L-BFGS-B and the analytic gradient.
 
-    A solution is accepted when it meets both bounds and is optimal (an active bound met to 0.1 %).
-    On failure: one retry from another start (η ten times larger, ω = 0), then the exact bracketed
+    A solution is accepted when it meets both bounds and is optimal (an active bound met to 0.1 %);
+    if not, ω is first replaced by its closed-form optimum ω*(η) for the η found. On failure: one retry from another start (η ten times larger, ω = 0), then the exact bracketed
     solve; each failure is written to the solution's ``log``. If all fail, ``solver == "failed"`` and
     η = ω = NaN (the caller keeps its distribution).
     """
@@ -174,6 +174,12 @@ def solve_dual(at: np.ndarray, lam: np.ndarray, epsilon: float, beta: float) -> 
         ok, why, kl, dh = _acceptable(eta, omega, at, lam, epsilon, beta, eta_lo)
         if ok:
             return DualSolution(eta, omega, kl, dh, name, attempts, log)
+        if math.isfinite(eta) and eta >= eta_lo:  # L-BFGS-B resolves ω less finely than η: ω*(η) is exact
+            omega_p = _omega_star(eta, lam, beta)
+            ok, why_p, kl, dh = _acceptable(eta, omega_p, at, lam, epsilon, beta, eta_lo)
+            if ok:
+                log.append(f"{name}: {why}; omega polished {omega:.6g} -> {omega_p:.6g}")
+                return DualSolution(eta, omega_p, kl, dh, name, attempts, log)
         log.append(f"{name} from {x0.tolist()}: {why} [{msg}]")
     attempts += 1
     try:

@@ -62,7 +62,7 @@ _STATE_VERSION = 1
 
 
 def more_config(*, dim: int, epsilon: Any = 0.1, beta: Any = 0.075, initial_pool: Any = 40,
-                samples_per_update: Any = 5, pool_size: Any = 40, surrogate: Any = "full", ridge: Any = None,
+                samples_per_update: Any = 5, pool_size: Any = 40, surrogate: Any = "auto", ridge: Any = None,
                 reward_transform: Any = "standardize", curvature: Any = "project",
                 seed: Any = None) -> dict[str, Any]:
     """The checked ``config`` mapping of a :class:`MORE` (each failure names its key)."""
@@ -97,7 +97,8 @@ class MORE:
         initial_pool: samples told before the first update (§2.5.2: 40).
         samples_per_update: new samples per later update (§2.5.2: 5).
         pool_size: most recent samples kept for the surrogate fit (the §2.5.2 buffer: 40).
-        surrogate: ``"full"`` quadratic or ``"diagonal"`` curvature.
+        surrogate: curvature structure, ``"auto"`` (chosen per update by leave-one-out error among
+            ``"full"``, ``"diagonal"``, ``"isotropic"``) or one of those (``_surrogate``).
         ridge: ``None`` chooses the penalty by leave-one-out error; a float fixes it (``_surrogate``).
         reward_transform: ``"standardize"`` or ``"rank"`` (``_surrogate.normalise_rewards``).
         curvature: ``"project"`` or ``"constrain"`` (module docstring).
@@ -106,13 +107,14 @@ class MORE:
     ``tell`` returns the update record when it triggered an update (else ``None``); the same record
     is ``last_update`` and the last entry of ``history``. Its keys: ``update``, ``evaluations``,
     ``pool``, ``kl``, ``entropy_change``, ``entropy``, ``eta``, ``omega``, ``r2``, ``loo_r2``,
-    ``ridge``, ``ridge_ratio``, ``curvature_max``, ``positive_curvatures``, ``solver``, ``attempts``,
-    ``reward_mean``, ``reward_std``, ``reward_max``, ``update_ms``, ``skipped`` (a reason, or ``None``).
+    ``ridge``, ``ridge_ratio``, ``surrogate`` (the structure fitted), ``curvature_max``, ``positive_curvatures``, ``solver``, ``attempts``,
+    ``reward_mean``, ``reward_std``, ``reward_max`` (raw rewards of the pool), ``update_ms`` (of which
+    ``fit_ms`` the surrogate, ``dual_ms`` the dual), ``skipped`` (a reason, or ``None``).
     """
 
     def __init__(self, mean: Any, cov: Any, epsilon: float = 0.1, beta: float = 0.075, *,
                  initial_pool: int = 40, samples_per_update: int = 5, pool_size: int = 40,
-                 surrogate: str = "full", ridge: float | None = None, reward_transform: str = "standardize",
+                 surrogate: str = "auto", ridge: float | None = None, reward_transform: str = "standardize",
                  curvature: str = "project", seed: int | None = None) -> None:
         mu, sigma, chol = check_mean_cov(mean, cov)
         self._config = more_config(dim=mu.size, epsilon=epsilon, beta=beta, initial_pool=initial_pool,
@@ -219,12 +221,12 @@ class MORE:
             "update": self._updates + 1, "evaluations": self._told, "pool": n,
             "kl": 0.0, "entropy_change": 0.0, "entropy": entropy_of_chol(self._chol),
             "eta": math.nan, "omega": math.nan, "r2": math.nan, "loo_r2": math.nan,
-            "ridge": math.nan, "ridge_ratio": math.nan, "curvature_max": math.nan, "positive_curvatures": 0,
+            "ridge": math.nan, "ridge_ratio": math.nan, "surrogate": None, "curvature_max": math.nan, "positive_curvatures": 0,
             "solver": "none", "attempts": 0,
             "reward_mean": float(r_raw.mean()) if n else math.nan,
             "reward_std": float(r_raw.std()) if n else math.nan,
             "reward_max": float(r_raw.max()) if n else math.nan,
-            "update_ms": math.nan, "skipped": None,
+            "update_ms": math.nan, "fit_ms": math.nan, "dual_ms": math.nan, "skipped": None,
         }
         self._pending = 0
         y = normalise_rewards(r_raw, cfg["reward_transform"]) if n >= 2 else None
@@ -232,15 +234,19 @@ class MORE:
             rec["skipped"] = "fewer than two samples" if n < 2 else "all rewards in the pool are equal"
             return self._finish(rec, t0)
         z = np.linalg.solve(self._chol, (x - self._mean).T).T  # whitened samples [n, D]
+        t_fit = time.perf_counter()
         fit = fit_whitened(z, y, model=cfg["surrogate"], ridge=cfg["ridge"])
-        rec.update(r2=fit.r2, loo_r2=fit.loo_r2, ridge=fit.ridge, ridge_ratio=fit.ridge_ratio)
+        rec["fit_ms"] = 1e3 * (time.perf_counter() - t_fit)
+        rec.update(r2=fit.r2, loo_r2=fit.loo_r2, ridge=fit.ridge, ridge_ratio=fit.ridge_ratio, surrogate=fit.model)
         lam, v = np.linalg.eigh(fit.A)
         rec["curvature_max"] = float(lam[-1])
         rec["positive_curvatures"] = int(np.sum(lam > 0))
         if cfg["curvature"] == "project":
             lam = np.minimum(lam, 0.0)
         at = v.T @ fit.a
+        t_dual = time.perf_counter()
         sol = solve_dual(at, lam, cfg["epsilon"], cfg["beta"])
+        rec["dual_ms"] = 1e3 * (time.perf_counter() - t_dual)
         rec.update(solver=sol.solver, attempts=sol.attempts)
         for line in sol.log:
             log.info("MORE update %d: dual %s", rec["update"], line)

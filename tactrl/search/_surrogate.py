@@ -18,24 +18,29 @@ The regression (why it looks the way it does):
   squared dot product is exactly the inner product of the quadratic monomials under that penalty),
   so the cost is O(n²D + nD²) for n samples, never forming the D(D+1)/2 quadratic features:
   ``β = (K_c + λ_A I)⁻¹ y_c``, ``a = ρ Zᵀβ``, ``A = Zᵀ diag(β) Z``.
-* **Underdetermined pools.** A full quadratic in D = 30 has 1 + 30 + 465 = 496 coefficients against a
-  pool of 40–100 samples. The penalty is what makes the problem well posed; its strength (λ_A on a
-  log grid relative to the kernel's mean eigenvalue, ρ on a short grid) is chosen by exact
-  leave-one-out error of the linear smoother (``e_i / (1 − H_ii)``), which costs one n×n
-  eigendecomposition per ρ. With few samples LOO picks a strong penalty, so the fitted A is shrunk
-  toward zero and the MORE step is driven mostly by the linear term (a natural-gradient-like step);
-  as the pool fills the curvature estimate sharpens. The held-out R² of this fit against the
-  alternatives is measured by ``tools/bench/policy_search.py`` (figure ``more_surrogate_r2``).
+* **Underdetermined pools, and the structure of A.** A full quadratic in D = 30 has
+  1 + 30 + 465 = 496 coefficients against the §2.5.2 pool of 40 samples. The penalty makes the fit
+  well posed; its strength (λ_A on a log grid relative to the kernel's mean eigenvalue, ρ on a short
+  grid) is chosen by the exact leave-one-out error of the linear smoother (``e_i / (1 − H_ii)``),
+  one n×n eigendecomposition per ρ. Measured (``tools/bench/policy_search.py``, figures
+  ``more_surrogate_r2`` and ``reward_vs_evaluations``): at D = 30 with 40 samples a full A shrunk by
+  ridge still predicts fresh samples of q worse than their mean (held-out R² < 0) and the search
+  drifts (Rosenbrock-30 ends worse than it starts), while the same regression with fewer curvature
+  coefficients does not. So the curvature *structure* is chosen too: ``model="auto"`` (the default)
+  fits a full A, a diagonal A (D coefficients) and an isotropic A = cI (one coefficient, kernel
+  ‖z‖²‖z'‖²/D) and keeps the one with the smallest leave-one-out error — in 10-D with 40 samples it
+  mostly keeps the full A (rotated ellipsoid: better than CMA-ES on the same budget), in 30-D it
+  falls back to the cheaper structures; with a pool that determines the quadratic (n ≥ 496 in 30-D)
+  the full A wins and is exact on a quadratic.
 * **Relation to the original paper.** Abdolmaleki et al. (2015) fit the full quadratic after a
   supervised Bayesian dimensionality reduction: θ is projected by random matrices W to a small space,
   each projected quadratic is fitted by Bayesian linear regression, and the models are averaged with
   weights from their marginal likelihoods. That is a low-rank prior on A with an evidence-weighted
-  model average; here the prior is an isotropic Gaussian on A in whitened space with its scale chosen
-  by leave-one-out error. Both shrink the 465 curvature coefficients that 40 samples cannot determine;
-  the ridge form is deterministic (no random projections), exact when the pool determines the
-  quadratic (noise-free recovery with ``ridge=0``), and fast enough for the 50 ms update budget.
-* ``model="diagonal"`` fits only the diagonal of A (2D + 1 coefficients), the cheap alternative the
-  benchmark compares against.
+  model average; here the priors are Gaussian on A in whitened space (full, diagonal or isotropic),
+  with the structure and the scale chosen by leave-one-out error instead of the evidence. Both shrink
+  the curvature coefficients that 40 samples cannot determine; the ridge form is deterministic (no
+  random projections), exact when the pool determines the quadratic (noise-free recovery with
+  ``ridge=0``), and fast enough for the 50 ms update budget (12 n×n eigendecompositions).
 """
 
 from __future__ import annotations
@@ -44,12 +49,12 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy.special import ndtri
-from scipy.stats import rankdata
 
 from ._errors import SearchError
 from ._threads import single_blas_thread
 
-MODELS = ("full", "diagonal")
+_STRUCTURES = ("full", "diagonal", "isotropic")
+MODELS = (*_STRUCTURES, "auto")
 REWARD_TRANSFORMS = ("standardize", "rank")
 _RHO_GRID = (1.0, 10.0, 100.0, 1000.0)  # λ_A / λ_a: the linear term is at most as penalised as A
 _LAMBDA_GRID_REL = np.logspace(-8.0, 3.0, 34)  # λ_A relative to the centred kernel's mean eigenvalue
@@ -90,6 +95,14 @@ class QuadraticFit:
         return big_r, r, r0
 
 
+def _average_ranks(r: np.ndarray) -> np.ndarray:
+    """Ranks 1..n of ``r [n]``, ties sharing their average rank (scipy.stats.rankdata's default)."""
+    ranks = np.empty(r.size)
+    ranks[np.argsort(r, kind="mergesort")] = np.arange(1, r.size + 1)
+    _, inverse, counts = np.unique(r, return_inverse=True, return_counts=True)
+    return (np.bincount(inverse, weights=ranks) / counts)[inverse]
+
+
 def normalise_rewards(rewards: np.ndarray, how: str) -> np.ndarray | None:
     """Rewards ``[n]`` -> zero-mean, unit-variance targets ``[n]``; ``None`` when all are equal.
 
@@ -102,7 +115,7 @@ def normalise_rewards(rewards: np.ndarray, how: str) -> np.ndarray | None:
     if how == "standardize":
         y = r - r.mean()
     elif how == "rank":
-        y = ndtri((rankdata(r) - 0.5) / r.size)
+        y = ndtri((_average_ranks(r) - 0.5) / r.size)
         y = y - y.mean()
     else:
         raise SearchError(f"expected one of {REWARD_TRANSFORMS}, got {how!r}", key="reward_transform")
@@ -114,11 +127,25 @@ def normalise_rewards(rewards: np.ndarray, how: str) -> np.ndarray | None:
 
 
 def _kernels(z: np.ndarray, model: str) -> tuple[np.ndarray, np.ndarray]:
+    """(linear kernel, curvature kernel) ``[n, n]``: the inner products of the features under the penalty."""
     gram = z @ z.T
     if model == "full":
         return gram, gram * gram  # (zᵀz')²: inner product of the quadratic monomials under ‖A‖_F
-    z2 = z * z
-    return gram, z2 @ z2.T
+    if model == "diagonal":
+        z2 = z * z
+        return gram, z2 @ z2.T
+    sq = np.sum(z * z, axis=1)  # isotropic A = cI: feature ‖z‖²/√D, ‖A‖_F² = D c²
+    return gram, np.outer(sq, sq) / z.shape[1]
+
+
+def _curvature(z: np.ndarray, beta: np.ndarray, model: str) -> np.ndarray:
+    """A ``[D, D]`` from the dual coefficients β ``[n]``: Σ_i β_i ∂⟨φ(z_i), ·⟩ for each structure."""
+    if model == "full":
+        big_a = (z.T * beta) @ z
+        return 0.5 * (big_a + big_a.T)
+    if model == "diagonal":
+        return np.diag((z * z).T @ beta)
+    return np.eye(z.shape[1]) * float(np.sum(z * z, axis=1) @ beta) / z.shape[1]
 
 
 def _centre(k: np.ndarray) -> np.ndarray:
@@ -126,18 +153,8 @@ def _centre(k: np.ndarray) -> np.ndarray:
     return kc - kc.mean(axis=1, keepdims=True)
 
 
-@single_blas_thread
-def fit_whitened(z: np.ndarray, y: np.ndarray, *, model: str = "full", ridge: float | None = None) -> QuadraticFit:
-    """Fit ``y ≈ zᵀAz + aᵀz + a₀`` to whitened samples ``z [n, D]`` and targets ``y [n]``.
-
-    ``ridge=None`` chooses (λ_A, ρ) by leave-one-out error; a float fixes λ_A = λ_a = ridge
-    (``0``: minimum-norm least squares, exact when the samples determine the quadratic).
-    """
-    if model not in MODELS:
-        raise SearchError(f"expected one of {MODELS}, got {model!r}", key="surrogate")
-    z = np.asarray(z, float)
-    y = np.asarray(y, float)
-    n, d = z.shape
+def _fit_structure(z: np.ndarray, y: np.ndarray, model: str, ridge: float | None) -> tuple[float, QuadraticFit]:
+    n, _ = z.shape
     yc = y - y.mean()
     syy = float(yc @ yc)
     k_lin, k_quad = _kernels(z, model)
@@ -167,22 +184,36 @@ def fit_whitened(z: np.ndarray, y: np.ndarray, *, model: str = "full", ridge: fl
             best = (float(loo_mse[i]), rho, float(lams[i]), u @ (inv[i] * uy), float(resid[i] @ resid[i]))
     loo_mse, rho, lam, beta, rss = best
     a = rho * (z.T @ beta)
-    if model == "full":
-        big_a = (z.T * beta) @ z
-    else:
-        big_a = np.diag((z * z).T @ beta)
-    big_a = 0.5 * (big_a + big_a.T)
+    big_a = _curvature(z, beta, model)
     fitted_wo_const = np.einsum("ni,ij,nj->n", z, big_a, z) + z @ a
     a0 = float(np.mean(y - fitted_wo_const))
     r2 = 1.0 - rss / syy if syy > 0 else float("nan")
     loo_r2 = 1.0 - n * loo_mse / syy if syy > 0 else float("nan")
-    return QuadraticFit(A=big_a, a=a, a0=a0, r2=float(r2), loo_r2=float(loo_r2), ridge=lam, ridge_ratio=rho,
-                        n=n, model=model)
+    return loo_mse, QuadraticFit(A=big_a, a=a, a0=a0, r2=float(r2), loo_r2=float(loo_r2), ridge=lam,
+                                 ridge_ratio=rho, n=n, model=model)
+
+
+@single_blas_thread
+def fit_whitened(z: np.ndarray, y: np.ndarray, *, model: str = "auto", ridge: float | None = None) -> QuadraticFit:
+    """Fit ``y ≈ zᵀAz + aᵀz + a₀`` to whitened samples ``z [n, D]`` and targets ``y [n]``.
+
+    ``model``: ``full`` A, ``diagonal`` A, ``isotropic`` A = cI, or ``auto`` (the structure with the
+    smallest leave-one-out error). ``ridge=None`` chooses (λ_A, ρ) by leave-one-out error; a float
+    fixes λ_A = λ_a = ridge (``0``: minimum-norm least squares, exact when the samples determine the
+    quadratic).
+    """
+    if model not in MODELS:
+        raise SearchError(f"expected one of {MODELS}, got {model!r}", key="surrogate")
+    z = np.asarray(z, float)
+    y = np.asarray(y, float)
+    structures = _STRUCTURES if model == "auto" else (model,)
+    fits = [_fit_structure(z, y, m, ridge) for m in structures]
+    return min(fits, key=lambda f: f[0])[1]
 
 
 @single_blas_thread
 def fit_quadratic(samples: np.ndarray, rewards: np.ndarray, mean: np.ndarray, cov: np.ndarray, *,
-                  model: str = "full", ridge: float | None = None) -> QuadraticFit:
+                  model: str = "auto", ridge: float | None = None) -> QuadraticFit:
     """Fit the surrogate to ``samples [n, D]`` and raw ``rewards [n]`` in the coordinates of N(mean, cov).
 
     The rewards are used as given (no normalisation); the fit is in whitened coordinates, see

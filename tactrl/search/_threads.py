@@ -14,14 +14,26 @@ from typing import TypeVar
 
 from threadpoolctl import ThreadpoolController
 
-_CONTROLLER = ThreadpoolController()
 F = TypeVar("F", bound=Callable)
+_CONTROLLER: ThreadpoolController | None = None
+
+
+def _controller() -> ThreadpoolController:
+    """Created at first use, not at import: a controller sees only the BLAS libraries loaded when it is
+    made, and scipy's own OpenBLAS (used by L-BFGS-B) loads after numpy's."""
+    global _CONTROLLER
+    if _CONTROLLER is None:
+        import scipy.linalg  # noqa: F401  (load scipy's BLAS before looking)
+        import scipy.optimize  # noqa: F401
+
+        _CONTROLLER = ThreadpoolController()
+    return _CONTROLLER
 
 
 def single_blas_thread(fn: F) -> F:
     @functools.wraps(fn)
     def wrapper(*args, **kwargs):
-        with _CONTROLLER.limit(limits=1, user_api="blas"):
+        with _controller().limit(limits=1, user_api="blas"):
             return fn(*args, **kwargs)
 
     return wrapper  # type: ignore[return-value]

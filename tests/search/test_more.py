@@ -55,8 +55,11 @@ def test_every_update_respects_the_kl_and_entropy_bounds(eps, beta):
         assert loss <= beta * (1 + 1e-5) + 1e-8, rec
         assert rec["kl"] == pytest.approx(kl, rel=1e-6, abs=1e-9)
         assert rec["entropy_change"] == pytest.approx(-loss, rel=1e-6, abs=1e-9)
-    # the KL bound is active (MORE takes the longest step it may): most steps use all of ε
-    assert np.median([kl for (_, _, rec) in trace for kl in [rec["kl"]]]) == pytest.approx(eps, rel=1e-3)
+        # complementary slackness of the dual's solution: a bound is active or its multiplier is zero
+        assert abs(rec["kl"] - eps) <= 1e-3 * eps or rec["eta"] < 1e-8, rec
+        assert abs(rec["entropy_change"] + beta) <= 1e-3 * max(beta, 1e-3) or rec["omega"] < 1e-8 * max(1, rec["eta"])
+    # the KL bound binds in a share of the updates (else the model's optimum lies inside it, η = 0)
+    assert np.mean([abs(rec["kl"] - eps) <= 1e-3 * eps for (_, _, rec) in trace]) > 0.1
 
 
 def test_converges_on_a_convex_quadratic_in_15d():
@@ -139,7 +142,7 @@ def test_state_dict_resume_gives_the_same_samples_as_an_uninterrupted_run():
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(full.mean, part.mean)
     np.testing.assert_array_equal(full.cov, part.cov)
-    timeless = lambda h: [{k: v for k, v in r.items() if k != "update_ms"} for r in h]  # noqa: E731
+    timeless = lambda h: [{k: v for k, v in r.items() if not k.endswith("_ms")} for r in h]  # noqa: E731
     assert timeless(full.history) == timeless(part.history)
 
 

@@ -95,3 +95,12 @@ def test_normalised_rewards_are_invariant_to_affine_and_monotone_maps():
     yr = normalise_rewards(r, "rank")
     np.testing.assert_allclose(yr, normalise_rewards(np.exp(5 * r), "rank"), atol=1e-12)
     assert normalise_rewards(np.full(10, 3.0), "standardize") is None
+
+
+def test_rank_transform_averages_ties_like_scipy():
+    from scipy.stats import rankdata
+
+    from tactrl.search._surrogate import _average_ranks
+
+    r = np.array([3.0, 1.0, 3.0, -2.0, 1.0, 1.0, 7.0])
+    np.testing.assert_array_equal(_average_ranks(r), rankdata(r))
