@@ -15,7 +15,6 @@ callers may ask and tell in any batch size (e.g. the page task's 5 rollouts at a
 
 from __future__ import annotations
 
-import copy
 import math
 import pickle
 import time
@@ -25,11 +24,9 @@ from typing import Any
 import numpy as np
 
 from . import _validate as check
-from ._errors import SearchError
+from ._base import SearchBase
 from ._gaussian import as_float64, check_mean_cov, entropy_of_chol, gaussian_kl
 from ._threads import single_blas_thread
-
-_STATE_VERSION = 1
 
 
 class _GeneratorRandn:
@@ -49,7 +46,7 @@ def cmaes_config(*, dim: int, popsize: Any = None, seed: Any = None) -> dict[str
     return {"algorithm": "CMAES", "dim": d, "popsize": lam, "seed": check.seed(seed)}
 
 
-class CMAES:
+class CMAES(SearchBase):
     """CMA-ES search distribution, ask/tell, maximising reward (same interface as :class:`MORE`).
 
     Args:
@@ -74,7 +71,7 @@ class CMAES:
             c = sigma * sigma * np.eye(mu.size if mu.ndim == 1 else 1)
         mu, cov0, chol0 = check_mean_cov(mu, c)
         self._config = cmaes_config(dim=mu.size, popsize=popsize, seed=seed)
-        self._mean0, self._cov0, self._chol0 = mu, cov0, chol0
+        self._initial_mean, self._initial_cov, self._chol0 = mu, cov0, chol0
         opts = {
             "popsize": self._config["popsize"],
             "randn": _GeneratorRandn(self._config["seed"]),
@@ -92,10 +89,6 @@ class CMAES:
         self._history: list[dict[str, Any]] = []
 
     # ---- distribution -------------------------------------------------------------------------
-    @property
-    def dim(self) -> int:
-        return self._mean0.size
-
     def _z_cov(self) -> np.ndarray:
         es = self._es
         scaling = getattr(es.sigma_vec, "scaling", es.sigma_vec)
@@ -106,7 +99,7 @@ class CMAES:
     @property
     def mean(self) -> np.ndarray:
         """Current mean ``[D]`` (pycma's mean mapped back from whitened coordinates)."""
-        return self._mean0 + self._chol0 @ np.asarray(self._es.mean, float)
+        return self._initial_mean + self._chol0 @ np.asarray(self._es.mean, float)
 
     @property
     def cov(self) -> np.ndarray:
@@ -115,28 +108,8 @@ class CMAES:
         return 0.5 * (c + c.T)
 
     @property
-    def config(self) -> dict[str, Any]:
-        return dict(self._config)
-
-    @property
     def popsize(self) -> int:
         return self._config["popsize"]
-
-    @property
-    def n_updates(self) -> int:
-        return self._updates
-
-    @property
-    def n_told(self) -> int:
-        return self._told
-
-    @property
-    def last_update(self) -> dict[str, Any] | None:
-        return dict(self._history[-1]) if self._history else None
-
-    @property
-    def history(self) -> list[dict[str, Any]]:
-        return [dict(h) for h in self._history]
 
     def samples_until_update(self) -> int:
         """Samples still to be told before pycma's next generation update."""
@@ -151,14 +124,14 @@ class CMAES:
             self._queue = np.concatenate([self._queue, np.asarray(self._es.ask(), float)])
             self._need_ask = False
         z, self._queue = self._queue[:n], self._queue[n:]
-        return self._mean0[None, :] + z @ self._chol0.T
+        return self._initial_mean[None, :] + z @ self._chol0.T
 
     @single_blas_thread
     def tell(self, samples: Any, rewards: Any) -> dict[str, Any] | None:
         """Add evaluated ``samples [n, D]`` with ``rewards [n]`` (higher is better); run pycma's update
         for each full generation told and return the last update's record (else ``None``)."""
         x, r = check.batch(samples, rewards, self.dim)
-        z = np.linalg.solve(self._chol0, (x - self._mean0).T).T
+        z = np.linalg.solve(self._chol0, (x - self._initial_mean).T).T
         self._buf_z = np.concatenate([self._buf_z, z])
         self._buf_r = np.concatenate([self._buf_r, r])
         self._told += r.size
@@ -201,33 +174,19 @@ class CMAES:
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to resume exactly; pycma's state (its RNG included) as pickled bytes."""
         return {
-            "algorithm": "CMAES", "version": _STATE_VERSION, "config": self.config,
-            "initial_mean": self._mean0.copy(), "initial_cov": self._cov0.copy(),
+            **self._state_header(),
             "es": pickle.dumps(self._es), "queue": self._queue.copy(),
             "buffer_z": self._buf_z.copy(), "buffer_rewards": self._buf_r.copy(), "need_ask": self._need_ask,
-            "told": self._told, "updates": self._updates, "history": self.history,
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Resume from :meth:`state_dict`; fails naming the key when the config or initial distribution
         differs, leaving this search unchanged. The pickled pycma state must come from a trusted file."""
-        if not isinstance(state, Mapping) or state.get("algorithm") != "CMAES":
-            got = state.get("algorithm") if isinstance(state, Mapping) else type(state).__name__
-            raise SearchError(f"expected a CMAES checkpoint, got {got!r}", key="algorithm")
-        if state.get("version") != _STATE_VERSION:
-            raise SearchError(f"expected checkpoint version {_STATE_VERSION}, got {state.get('version')!r}",
-                              key="version")
-        check.compare_config(state["config"], self._config)
-        check.close_array(state["initial_mean"], self._mean0, "initial_mean")
-        check.close_array(state["initial_cov"], self._cov0, "initial_cov")
+        self._check_state(state)
         es = pickle.loads(state["es"])
         self._es = es
         self._queue = np.array(state["queue"], float).reshape(-1, self.dim)
         self._buf_z = np.array(state["buffer_z"], float).reshape(-1, self.dim)
         self._buf_r = np.array(state["buffer_rewards"], float).reshape(-1)
         self._need_ask = bool(state["need_ask"])
-        self._told, self._updates = int(state["told"]), int(state["updates"])
-        self._history = [dict(h) for h in copy.deepcopy(state["history"])]
-
-    def __repr__(self) -> str:
-        return f"CMAES(dim={self.dim}, popsize={self.popsize}, updates={self._updates}, told={self._told})"
+        self._load_header(state)

@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 
 from . import _validate as check
+from ._base import SearchBase
 from ._dual import solve_dual, update as closed_form_update
 from ._errors import SearchError
 from ._gaussian import check_chol, check_mean_cov, entropy_of_chol, lower_cholesky_of_factor
@@ -58,7 +59,6 @@ log = logging.getLogger("tactrl.search")
 
 CURVATURE = ("project", "constrain")
 
-_STATE_VERSION = 1
 
 
 def more_config(*, dim: int, epsilon: Any = 0.1, beta: Any = 0.075, initial_pool: Any = 40,
@@ -86,7 +86,7 @@ def more_config(*, dim: int, epsilon: Any = 0.1, beta: Any = 0.075, initial_pool
     return cfg
 
 
-class MORE:
+class MORE(SearchBase):
     """Gaussian search distribution N(mean, cov) refined by MORE, ask/tell, maximising reward.
 
     Args:
@@ -141,10 +141,6 @@ class MORE:
 
     # ---- distribution -------------------------------------------------------------------------
     @property
-    def dim(self) -> int:
-        return self._mean.size
-
-    @property
     def mean(self) -> np.ndarray:
         """Current mean μ ``[D]`` (a copy)."""
         return self._mean.copy()
@@ -155,33 +151,9 @@ class MORE:
         return self._cov.copy()
 
     @property
-    def config(self) -> dict[str, Any]:
-        """Everything that defines the search besides its initial distribution; a resume compares it."""
-        return dict(self._config)
-
-    @property
     def pool(self) -> tuple[np.ndarray, np.ndarray]:
         """The sample pool ``(samples [n, D], rewards [n])``, oldest first (copies)."""
         return self._pool_x.copy(), self._pool_r.copy()
-
-    @property
-    def n_updates(self) -> int:
-        return self._updates
-
-    @property
-    def n_told(self) -> int:
-        """Samples told so far (rollouts evaluated)."""
-        return self._told
-
-    @property
-    def last_update(self) -> dict[str, Any] | None:
-        """The record of the latest update (see the class docstring), or ``None`` before the first."""
-        return dict(self._history[-1]) if self._history else None
-
-    @property
-    def history(self) -> list[dict[str, Any]]:
-        """Every update's record, oldest first (copies)."""
-        return [dict(h) for h in self._history]
 
     def samples_until_update(self) -> int:
         """How many more samples the next update waits for under the §2.5.2 schedule."""
@@ -278,27 +250,16 @@ class MORE:
     def state_dict(self) -> dict[str, Any]:
         """Everything needed to resume exactly (plain Python and numpy; pickle or ``torch.save`` it)."""
         return {
-            "algorithm": "MORE", "version": _STATE_VERSION, "config": self.config,
-            "initial_mean": self._initial_mean.copy(), "initial_cov": self._initial_cov.copy(),
+            **self._state_header(),
             "mean": self._mean.copy(), "cov": self._cov.copy(), "chol": self._chol.copy(),
-            "pool_samples": self._pool_x.copy(), "pool_rewards": self._pool_r.copy(),
-            "pending": self._pending, "told": self._told, "updates": self._updates,
+            "pool_samples": self._pool_x.copy(), "pool_rewards": self._pool_r.copy(), "pending": self._pending,
             "rng": copy.deepcopy(self._rng.bit_generator.state),
-            "history": self.history,
         }
 
     def load_state_dict(self, state: Mapping[str, Any]) -> None:
         """Resume from :meth:`state_dict`; fails naming the key when the checkpoint's config (or initial
         distribution) differs from this search's, leaving this search unchanged."""
-        if not isinstance(state, Mapping) or state.get("algorithm") != "MORE":
-            got = state.get("algorithm") if isinstance(state, Mapping) else type(state).__name__
-            raise SearchError(f"expected a MORE checkpoint, got {got!r}", key="algorithm")
-        if state.get("version") != _STATE_VERSION:
-            raise SearchError(f"expected checkpoint version {_STATE_VERSION}, got {state.get('version')!r}",
-                              key="version")
-        check.compare_config(state["config"], self._config)
-        check.close_array(state["initial_mean"], self._initial_mean, "initial_mean")
-        check.close_array(state["initial_cov"], self._initial_cov, "initial_cov")
+        self._check_state(state)
         mean = np.array(state["mean"], dtype=float)
         if mean.shape != (self.dim,) or not np.all(np.isfinite(mean)):
             raise SearchError(f"expected a finite vector [{self.dim}], got shape {list(mean.shape)}", key="mean")
@@ -311,9 +272,5 @@ class MORE:
         self._set_chol(chol)
         self._rng = rng
         self._pool_x, self._pool_r = pool_x, pool_r
-        self._pending, self._told, self._updates = int(state["pending"]), int(state["told"]), int(state["updates"])
-        self._history = [dict(h) for h in state["history"]]
-
-    def __repr__(self) -> str:
-        return (f"MORE(dim={self.dim}, epsilon={self._config['epsilon']}, beta={self._config['beta']},"
-                f" updates={self._updates}, told={self._told})")
+        self._pending = int(state["pending"])
+        self._load_header(state)
