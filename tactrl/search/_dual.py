@@ -16,9 +16,10 @@ Symbols:
 
 The dual (r₀ dropped; with q = N(0, I), ``s = η + ω``, ``d_i = η − 2λ_i``):
     g(η, ω) = ηε + ωβ − ½ωD + ½ Σ ã_i²/d_i + ½ s (D ln s − Σ ln d_i)
-which is the paper's ``ηε − ωβ_abs + ½(fᵀFf − η bᵀQ⁻¹b − η ln|2πQ| + s ln|2πsF|)`` after substituting
-b = 0, Q = I. Its gradient is the constraints' slack (envelope theorem):
-    ∂g/∂η = ε − KL(π ‖ q),     ∂g/∂ω = H(π) − β_abs = β + ΔH,   ΔH = H(π) − H(q) = ½(D ln s − Σ ln d_i).
+which is the paper's ``ηε − ωβ_abs + ½(fᵀFf − η bᵀQ⁻¹b − η ln|2πQ| + s ln|2πsF|)`` after
+substituting b = 0, Q = I. Its gradient is the constraints' slack (envelope theorem):
+    ∂g/∂η = ε − KL(π ‖ q),     ∂g/∂ω = H(π) − β_abs = β + ΔH,
+    ΔH = H(π) − H(q) = ½(D ln s − Σ ln d_i).
 """
 
 from __future__ import annotations
@@ -154,8 +155,8 @@ def solve_dual(at: np.ndarray, lam: np.ndarray, epsilon: float, beta: float) -> 
     """Minimise g over η > η_min, ω ≥ 0 with L-BFGS-B and the analytic gradient.
 
     A solution is accepted when it meets both bounds and is optimal (an active bound met to 0.1 %);
-    if not, ω is first replaced by its closed-form optimum ω*(η) for the η found. On failure: one retry from another start (η ten times larger, ω = 0), then the exact bracketed
-    solve; each failure is written to the solution's ``log``. If all fail, ``solver == "failed"`` and
+    if not, ω is first replaced by its closed-form optimum ω*(η) for the η found. On failure: one
+    retry from another start (η ten times larger, ω = 0), then the exact bracketed solve; each failure is written to the solution's ``log``. If all fail, ``solver == "failed"`` and
     η = ω = NaN (the caller keeps its distribution).
     """
     eta_lo = _eta_floor(lam)

@@ -106,8 +106,9 @@ class MORE(SearchBase):
 
     ``tell`` returns the update record when it triggered an update (else ``None``); the same record
     is ``last_update`` and the last entry of ``history``. Its keys: ``update``, ``evaluations``,
-    ``pool``, ``kl``, ``entropy_change``, ``entropy``, ``eta``, ``omega``, ``r2``, ``loo_r2``,
-    ``ridge``, ``ridge_ratio``, ``surrogate`` (the structure fitted), ``curvature_max``, ``positive_curvatures``, ``solver``, ``attempts``,
+    ``pool``, ``kl``, ``entropy_change``, ``entropy``, ``eta``, ``omega``, ``r2``, ``loo_r2`` (of the
+    normalised pool rewards), ``ridge``, ``ridge_ratio``, ``surrogate`` (the structure fitted),
+    ``curvature_max``, ``positive_curvatures`` (before projection), ``solver``, ``attempts``,
     ``reward_mean``, ``reward_std``, ``reward_max`` (raw rewards of the pool), ``update_ms`` (of which
     ``fit_ms`` the surrogate, ``dual_ms`` the dual), ``skipped`` (a reason, or ``None``).
     """
@@ -157,7 +158,7 @@ class MORE(SearchBase):
 
     def samples_until_update(self) -> int:
         """How many more samples the next update waits for under the §2.5.2 schedule."""
-        if self._updates == 0 and not self._history:
+        if not self._history:
             return max(self._config["initial_pool"] - self._told, 1)
         return max(self._config["samples_per_update"] - self._pending, 1)
 
@@ -193,7 +194,8 @@ class MORE(SearchBase):
             "update": self._updates + 1, "evaluations": self._told, "pool": n,
             "kl": 0.0, "entropy_change": 0.0, "entropy": entropy_of_chol(self._chol),
             "eta": math.nan, "omega": math.nan, "r2": math.nan, "loo_r2": math.nan,
-            "ridge": math.nan, "ridge_ratio": math.nan, "surrogate": None, "curvature_max": math.nan, "positive_curvatures": 0,
+            "ridge": math.nan, "ridge_ratio": math.nan, "surrogate": None,
+            "curvature_max": math.nan, "positive_curvatures": 0,
             "solver": "none", "attempts": 0,
             "reward_mean": float(r_raw.mean()) if n else math.nan,
             "reward_std": float(r_raw.std()) if n else math.nan,

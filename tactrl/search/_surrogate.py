@@ -11,8 +11,8 @@ The regression (why it looks the way it does):
   samples of the current q are N(0, I), the features are of order one whatever the parameters' units,
   and one penalty fits all coordinates. MORE's dual and update then run in the same coordinates
   (q = N(0, I) there), which keeps them well conditioned, and map back by θ = μ + Lz.
-* **Ridge with rotation-invariant penalty.** ``min ‖y − a₀ − aᵀz − zᵀAz‖² + λ_a‖a‖² + λ_A‖A‖_F²``,
-  intercept free. ‖A‖_F² (not the sum of squared monomial coefficients) is the penalty of an isotropic
+* **Ridge with rotation-invariant penalty.**
+  ``min ‖y − a₀ − aᵀz − zᵀAz‖² + λ_a‖a‖² + λ_A‖A‖_F²``, intercept free. ‖A‖_F² (not the sum of squared monomial coefficients) is the penalty of an isotropic
   Gaussian prior on the symmetric matrix A: it does not depend on how the whitened axes are rotated.
   It is solved in its dual (kernel) form with the kernel ``ρ zᵀz' + (zᵀz')²`` (ρ = λ_A/λ_a; the
   squared dot product is exactly the inner product of the quadratic monomials under that penalty),

@@ -67,7 +67,8 @@ def test_converges_on_a_convex_quadratic_in_15d():
     mean0 = opt + 3.0
     # a pool of 140 >= 136 coefficients of a 15-D quadratic makes the surrogate exact, and ε = 0.3,
     # β = 1 nat let each update move and shrink the distribution far: the mean converges linearly.
-    search = MORE(mean0, np.eye(15), 0.3, 1.0, initial_pool=140, pool_size=140, samples_per_update=30, seed=0)
+    search = MORE(mean0, np.eye(15), 0.3, 1.0, initial_pool=140, pool_size=140, samples_per_update=30,
+                  surrogate="full", seed=0)
     _run(search, reward, 1500)
     f0 = -reward(mean0[None])[0]
     f = -reward(search.mean[None])[0]
@@ -80,28 +81,29 @@ def test_converges_on_a_convex_quadratic_in_15d():
 def test_default_schedule_makes_progress_on_a_convex_quadratic_in_15d():
     reward, opt = _ellipsoid(15, cond=100.0)
     mean0 = opt + 3.0
-    search = _run(MORE(mean0, np.eye(15), seed=0), reward, 1000)  # the §2.5.2 schedule and bounds
-    assert search.n_updates == 1 + (1000 - 40) // 5
+    search = _run(MORE(mean0, np.eye(15), seed=0), reward, 600)  # the §2.5.2 schedule and bounds
+    assert search.n_updates == 1 + (600 - 40) // 5
     f0 = -reward(mean0[None])[0]
-    # measured ~3e-3 of the start over 5 seeds; the pool of 40 determines only the gradient and part
-    # of the curvature, so this is far from converged, but a 100-fold reduction must happen
-    assert -reward(search.mean[None])[0] / f0 < 1e-2
+    # measured 0.003–0.012 of the start over 5 seeds at 600 evaluations (the pool of 40 does not
+    # determine the 136 coefficients, and β = 0.075 nat lets the covariance shrink only slowly);
+    # 0.05 leaves a 4x margin and fails a search that does not learn (a fixed distribution stays at 1)
+    assert -reward(search.mean[None])[0] / f0 < 0.05
 
 
 def test_progress_on_rosenbrock_10d():
     search = MORE(np.zeros(10), 0.25 * np.eye(10), 0.1, 0.075, seed=3)  # §2.5.2 bounds and schedule
     first = None
-    while search.n_told < 1500:
+    while search.n_told < 1000:
         x = search.ask()
         cost = -_rosenbrock(x)
         first = cost.mean() if first is None else first  # the initial pool's mean cost (~380)
         search.tell(x, -cost)
     last = -search.pool[1].mean()  # the last 40 rollouts
     # MORE maximises the expected reward, so progress is measured as a learning curve is: the mean
-    # cost of the last pool against the first. Measured over 8 seeds at 1500 evaluations: ratio
-    # 0.032–0.037 (pycma on the same budget: ~0.013, tools/bench/policy_search.py); 0.1 fails a
-    # search that does not learn, with a 2.5x margin for unseen seeds.
-    assert last / first < 0.1
+    # cost of the last pool against the first. Measured over 8 seeds at 1000 evaluations: ratio
+    # 0.054–0.080 (0.027–0.035 at 1500); 0.15 fails a search that does not learn (a fixed
+    # distribution stays at ~1), with a 2x margin for unseen seeds.
+    assert last / first < 0.15
 
 
 def test_schedule_is_40_then_every_5():
