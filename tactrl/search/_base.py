@@ -24,6 +24,7 @@ class SearchBase:
     _config: dict[str, Any]
     _initial_mean: np.ndarray
     _initial_cov: np.ndarray
+    _seed: int  # the sampler's seed (config["seed"], or drawn from OS entropy when that is None)
     _told: int
     _updates: int
     _history: list[dict[str, Any]]
@@ -61,7 +62,7 @@ class SearchBase:
     def _state_header(self) -> dict[str, Any]:
         return {"algorithm": self._config["algorithm"], "version": self._STATE_VERSION, "config": self.config,
                 "initial_mean": self._initial_mean.copy(), "initial_cov": self._initial_cov.copy(),
-                "told": self._told, "updates": self._updates, "history": self.history}
+                "seed_used": self._seed, "told": self._told, "updates": self._updates, "history": self.history}
 
     def _check_state(self, state: Mapping[str, Any]) -> None:
         """Fail naming the key when ``state`` is not this search's checkpoint (algorithm, version,
@@ -78,6 +79,7 @@ class SearchBase:
         check.close_array(state["initial_cov"], self._initial_cov, "initial_cov")
 
     def _load_header(self, state: Mapping[str, Any]) -> None:
+        self._seed = int(state["seed_used"])
         self._told, self._updates = int(state["told"]), int(state["updates"])
         self._history = [dict(h) for h in state["history"]]
 

@@ -54,7 +54,8 @@ class CMAES(SearchBase):
         cov_or_sigma: initial covariance ``[D, D]`` (symmetric positive definite) or a step size σ > 0
             (covariance σ²I).
         popsize: samples per pycma generation (``None``: 4 + ⌊3 ln D⌋).
-        seed: seed of the sampler (``None``: drawn from OS entropy and recorded in ``config``).
+        seed: seed of the sampler (``None``: drawn from OS entropy, kept in the checkpoint as
+            ``seed_used``; a search made with ``seed=None`` resumes any checkpoint's random state).
 
     Records (``last_update``, ``history``): ``update``, ``evaluations``, ``kl``, ``entropy_change``,
     ``entropy``, ``sigma``, ``reward_mean``, ``reward_std``, ``reward_max``, ``update_ms``, and
@@ -71,10 +72,11 @@ class CMAES(SearchBase):
             c = sigma * sigma * np.eye(mu.size if mu.ndim == 1 else 1)
         mu, cov0, chol0 = check_mean_cov(mu, c)
         self._config = cmaes_config(dim=mu.size, popsize=popsize, seed=seed)
+        self._seed = check.draw_seed(self._config["seed"])
         self._initial_mean, self._initial_cov, self._chol0 = mu, cov0, chol0
         opts = {
             "popsize": self._config["popsize"],
-            "randn": _GeneratorRandn(self._config["seed"]),
+            "randn": _GeneratorRandn(self._seed),
             "seed": math.nan,  # NaN: pycma skips its seeding of numpy's global RNG (randn is ours)
             "verbose": -9, "verb_disp": 0, "verb_log": 0, "verb_filenameprefix": "",
             "tolfun": 0.0, "tolfunhist": 0.0, "tolx": 0.0, "tolstagnation": 2**62, "maxiter": math.inf,

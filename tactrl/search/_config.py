@@ -14,7 +14,7 @@ _BUILDERS = {"tactrl.search.MORE": more_config, "tactrl.search.CMAES": cmaes_con
 
 def check_search_config(cfg: Mapping[str, Any], *, dim: int = 1, prefix: str = "search") -> dict[str, Any]:
     """Validate a search config mapping (``_target_`` and the constructor's keyword arguments) and
-    return the ``config`` the search will have (``seed`` left ``None`` where it is: the search draws it).
+    return the ``config`` the search will have.
 
     Raises :class:`SearchError` with ``key`` ``"<prefix>.<key>"`` for an unknown target, an unknown key
     or a value out of range; ``dim`` is the parameter dimension the recipe will search (checked too).
@@ -32,5 +32,4 @@ def check_search_config(cfg: Mapping[str, Any], *, dim: int = 1, prefix: str = "
         out = build(dim=dim, **kwargs)
     except SearchError as exc:
         raise SearchError(exc.detail, key=f"{prefix}.{exc.key}" if exc.key else prefix) from None
-    out["seed"] = kwargs.get("seed")
     return out

@@ -102,7 +102,8 @@ class MORE(SearchBase):
         ridge: ``None`` chooses the penalty by leave-one-out error; a float fixes it (``_surrogate``).
         reward_transform: ``"standardize"`` or ``"rank"`` (``_surrogate.normalise_rewards``).
         curvature: ``"project"`` or ``"constrain"`` (module docstring).
-        seed: seed of the sampler (``None``: drawn from OS entropy and recorded in ``config``).
+        seed: seed of the sampler (``None``: drawn from OS entropy, kept in the checkpoint as
+            ``seed_used``; a search made with ``seed=None`` resumes any checkpoint's random state).
 
     ``tell`` returns the update record when it triggered an update (else ``None``); the same record
     is ``last_update`` and the last entry of ``history``. Its keys: ``update``, ``evaluations``,
@@ -125,7 +126,8 @@ class MORE(SearchBase):
         self._initial_mean, self._initial_cov = mu.copy(), sigma.copy()
         self._mean = mu
         self._set_chol(chol)
-        self._rng = np.random.Generator(np.random.PCG64(self._config["seed"]))
+        self._seed = check.draw_seed(self._config["seed"])
+        self._rng = np.random.Generator(np.random.PCG64(self._seed))
         d = mu.size
         self._pool_x = np.empty((0, d))
         self._pool_r = np.empty(0)

@@ -44,11 +44,14 @@ def choice(value: Any, key: str, options: tuple[str, ...]) -> str:
     return str(value)
 
 
-def seed(value: Any, key: str = "seed") -> int:
-    """A seed ``>= 0``; ``None`` draws one from OS entropy (recorded in ``config``, so the run replays)."""
-    if value is None:
-        return int(np.random.SeedSequence().entropy % (2**63))
-    return integer(value, key, low=0)
+def seed(value: Any, key: str = "seed") -> int | None:
+    """A seed ``>= 0`` or ``None`` (the search then draws one from OS entropy: :func:`draw_seed`)."""
+    return None if value is None else integer(value, key, low=0)
+
+
+def draw_seed(value: int | None) -> int:
+    """The seed a sampler uses: ``value``, or one drawn from OS entropy when it is ``None``."""
+    return int(np.random.SeedSequence().entropy % (2**63)) if value is None else int(value)
 
 
 def batch(samples: Any, rewards: Any, dim: int) -> tuple[np.ndarray, np.ndarray]:
@@ -82,8 +85,14 @@ def batch(samples: Any, rewards: Any, dim: int) -> tuple[np.ndarray, np.ndarray]
 
 
 def compare_config(saved: Mapping[str, Any], current: Mapping[str, Any]) -> None:
-    """Fail naming the first key where a checkpoint's config and this search's config disagree."""
+    """Fail naming the first key where a checkpoint's config and this search's config disagree.
+
+    ``seed`` is compared only when this search names one: a search made with ``seed=None`` takes the
+    checkpoint's random state as it is (the RNG state itself is part of the checkpoint).
+    """
     for key in sorted(set(saved) | set(current)):
+        if key == "seed" and current.get(key) is None:
+            continue
         if key not in saved:
             raise SearchError(f"this search sets {current[key]!r} but the checkpoint has no such key",
                               key=f"config.{key}")

@@ -228,3 +228,14 @@ def test_when_mean_is_invalid_expect_error_naming_it():
 def test_when_a_config_value_is_invalid_expect_error_naming_the_key(kwargs, key):
     with pytest.raises(SearchError, match=rf"^{key}: expected"):
         MORE(np.zeros(2), np.eye(2), **kwargs)
+
+
+def test_when_seed_is_none_expect_a_fresh_stream_and_a_resume_that_continues_the_checkpoints():
+    a, b = MORE(np.zeros(3), np.eye(3)), MORE(np.zeros(3), np.eye(3))
+    assert not np.array_equal(a.ask(4), b.ask(4))  # OS entropy: independent streams
+    state = a.state_dict()
+    resumed = MORE(np.zeros(3), np.eye(3))  # seed=None: takes the checkpoint's RNG state
+    resumed.load_state_dict(state)
+    np.testing.assert_array_equal(resumed.ask(4), a.ask(4))
+    with pytest.raises(SearchError, match=r"config\.seed"):  # a named seed must match
+        MORE(np.zeros(3), np.eye(3), seed=0).load_state_dict(state)

@@ -39,6 +39,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
 
 from tactrl.search import CMAES, MORE
 from tactrl.search._surrogate import fit_whitened, normalise_rewards  # the bench measures the room's own fit
@@ -159,6 +160,8 @@ def run_search(search: Any, obj: Objective, budget: int, points: int = 20) -> di
 def bench_curves(functions: list[str], dims: list[int], seeds: list[int], algorithms: list[str],
                  budget_per_dim: int, plot_dir: Path | None) -> list[dict[str, Any]]:
     rows = []
+    bar = tqdm(total=len(functions) * len(dims) * len(seeds) * len(algorithms), desc="searches", unit="run",
+               leave=False)
     for fname in functions:
         for dim in dims:
             budget = budget_per_dim * dim
@@ -171,6 +174,7 @@ def bench_curves(functions: list[str], dims: list[int], seeds: list[int], algori
                         res = run_search(ALGORITHMS[alg](obj, seed), obj, budget)
                     finally:
                         obj.close()
+                        bar.update(1)
                     finals[alg].append(res["final_cost_at_mean"] if obj.cheap_mean else res["final_cost_last40"])
                     curves[alg].append(res["curve"])
                     rows.append(emit({"figure": "reward_vs_evaluations", "function": fname, "dim": dim,
@@ -187,6 +191,7 @@ def bench_curves(functions: list[str], dims: list[int], seeds: list[int], algori
                                   "ratio_to_reference": med / ref if ref and ref > 0 else math.nan}))
             if plot_dir is not None:
                 _plot(plot_dir / f"{fname}_{dim}d.png", f"{fname} {dim}-D", curves)
+    bar.close()
     return rows
 
 
