@@ -28,10 +28,12 @@ The regression (why it looks the way it does):
   drifts (Rosenbrock-30 ends worse than it starts), while the same regression with fewer curvature
   coefficients does not. So the curvature *structure* is chosen too: ``model="auto"`` (the default)
   fits a full A, a diagonal A (D coefficients) and an isotropic A = cI (one coefficient, kernel
-  ‖z‖²‖z'‖²/D) and keeps the one with the smallest leave-one-out error — in 10-D with 40 samples it
-  mostly keeps the full A (rotated ellipsoid: better than CMA-ES on the same budget), in 30-D it
-  falls back to the cheaper structures; with a pool that determines the quadratic (n ≥ 496 in 30-D)
-  the full A wins and is exact on a quadratic.
+  ‖z‖²‖z'‖²/D) and keeps the one with the smallest leave-one-out error. Measured with the §2.5.2
+  pool (40): it keeps the isotropic A in ~70 % of updates (rotated ellipsoid, 10-D: 132 isotropic,
+  33 full, 28 diagonal of 193; 30-D: 451 / 32 / 110 of 593), and on the same budget and seeds it
+  beats the full A on every function and dimension measured (sphere-30: 1e-15 vs 13; Rosenbrock-30: 32 vs 784;
+  ellipsoid-10: 3.1 vs 4.7, where CMA-ES reaches 14); with a pool that determines the quadratic
+  (n ≥ 1 + D + D(D+1)/2) the full A wins and is exact on a quadratic.
 * **Relation to the original paper.** Abdolmaleki et al. (2015) fit the full quadratic after a
   supervised Bayesian dimensionality reduction: θ is projected by random matrices W to a small space,
   each projected quadratic is fitted by Bayesian linear regression, and the models are averaged with
