@@ -8,9 +8,9 @@ evaluations of MORE and CMA-ES on standard test functions, same budget, same see
 
 Figures (one JSON line per measurement, DESIGN §8; never asserts):
 * ``more_update_ms``: wall time of one MORE update (surrogate fit + dual + closed-form update) at
-  ``--update-dim`` (30 = the DMP weights), median and p95 over a run's updates, per pool size; the
-  reference measured in the same run is pycma's ``tell`` at the same dimension (and the ratio).
-  Goal: <= 50 ms.
+  ``--update-dim`` (30 = the DMP weights), median and p95 over a run's updates, per pool size, and its
+  process (CPU) time, which a loaded shared machine inflates less; the reference measured in the same
+  run is pycma's ``tell`` at the same dimension (and the ratio). Goal: <= 50 ms.
 * ``more_surrogate_r2``: held-out R² (on fresh samples of the current distribution) of the surrogate
   variants, all fitted to the same pools along a MORE run: full quadratic with leave-one-out ridge
   (the default), diagonal curvature, a fixed ridge, and the linear model, for pools of 40 and 100.
@@ -232,15 +232,20 @@ def bench_update_time(dim: int, updates: int, pools: list[int], seed: int = 0) -
     ref = float(np.median(cma_ms))
     for pool in pools:
         search = MORE(obj.x0, obj.cov0, initial_pool=min(40, pool), pool_size=pool, seed=seed)
+        cpu_ms = []  # process time: what the update costs without the other jobs on a shared machine
         while search.n_updates < updates:
             x = search.ask()
-            search.tell(x, obj.reward(x))
+            r = obj.reward(x)
+            t = time.process_time()
+            if search.tell(x, r) is not None:
+                cpu_ms.append(1e3 * (time.process_time() - t))
         h = search.history
         ms = np.array([r["update_ms"] for r in h])
         rows.append(emit({
             "figure": "more_update_ms", "dim": dim, "pool": pool, "updates": len(h), "unit": "ms",
             "median_ms": round(float(np.median(ms)), 3), "p95_ms": round(float(np.percentile(ms, 95)), 3),
             "max_ms": round(float(ms.max()), 3),
+            "median_cpu_ms": round(float(np.median(cpu_ms)), 3), "p95_cpu_ms": round(float(np.percentile(cpu_ms, 95)), 3),
             "median_fit_ms": round(float(np.median([r["fit_ms"] for r in h])), 3),
             "median_dual_ms": round(float(np.median([r["dual_ms"] for r in h])), 3),
             "dual_retries": int(sum(r["attempts"] > 1 for r in h)),
