@@ -252,7 +252,8 @@ class MORE(SearchBase):
 
     # ---- checkpoints --------------------------------------------------------------------------
     def state_dict(self) -> dict[str, Any]:
-        """Everything needed to resume exactly (plain Python and numpy; pickle or ``torch.save`` it)."""
+        """Everything needed to resume exactly: plain Python and numpy arrays (``pickle`` it, or
+        ``torch.save`` it and load with ``torch.load(..., weights_only=False)``)."""
         return {
             **self._state_header(),
             "mean": self._mean.copy(), "cov": self._cov.copy(), "chol": self._chol.copy(),
