@@ -5,7 +5,9 @@ Per rollout (BioTac counts at 100 Hz, fingers f, apical-tuft electrodes j in 7..
 
     max_dpdc       = max_{t,f}   |P_dc[t, f] - P_dc[t-1, f]|           largest 10 ms pressure jump (counts)
     max_delectrode = max_{t,f,j} |E_j[t, f] - E_j[t-1, f]|             largest 10 ms electrode jump (counts)
-    binder_displacement_mm = 1000 * max_t mean_k D_k[t]                  binder markers, y–z, since reset
+    binder_displacement_mm = D_markers of eq. 2.20 (mm): the y–z distance the binder markers travelled, summed
+                             over markers and steps (tactrl.sensors.binder_displacement_mm, the reward's D too)
+    max_binder_mm          = 1000 * max_t mean_k |p_k[t] - p_k[0]|       largest mean net offset of the markers
     final_page_angle_deg                                                 spine -> free edge, at the end
 
 ``*_late`` variants take the max over t >= late_fraction * move time ("near the end of the move", where §2.4.3
@@ -28,7 +30,7 @@ from tqdm.auto import tqdm
 
 from ..primitives import FAMILIES, DemoParams, Demonstration, TrajectoryPolicy, make_demonstrations
 from ..runs import RunDir
-from ..sensors import APICAL_TUFT
+from ..sensors import APICAL_TUFT, binder_displacement_mm
 
 log = logging.getLogger(__name__)
 TUFT = [j - 1 for j in APICAL_TUFT]  # 0-based electrode indices 6..9
@@ -36,18 +38,27 @@ METRICS = ("max_dpdc", "max_delectrode", "binder_displacement_mm", "final_page_a
 
 
 def rollout_demo(env, demo: Demonstration, max_steps: int | None = None) -> TensorDictBase:
-    """Play ``demo`` in ``env`` from a fresh reset; the rollout ``[T]`` (T = demo length at the env's rate)."""
+    """Play ``demo`` in ``env`` from a fresh reset; the rollout ``[T]`` (T = demo length at the env's rate).
+
+    The demonstration is open loop: its targets at the step times ``t * step_s`` (one step ahead, as
+    :class:`~tactrl.primitives.TrajectoryPolicy` emits them) go through the env's fast path
+    (:meth:`~tactrl.envs.PageFlipEnv.rollout_targets`, the same physics and touch as ``env.rollout``); an env
+    without one is stepped by ``env.rollout`` with the policy."""
     step_s = float(env.world.step_s)
     steps = int(round(float(demo.t_s[-1]) / step_s))
     steps = min(steps, int(env.world.episode_steps)) if max_steps is None else min(steps, int(max_steps))
+    policy = TrajectoryPolicy.from_demonstration(demo, lead_s=step_s)
     with torch.no_grad():
-        return env.rollout(steps, TrajectoryPolicy.from_demonstration(demo, lead_s=step_s),
-                           break_when_any_done=True)
+        if hasattr(env, "rollout_targets"):
+            times = torch.arange(steps, dtype=torch.float64)[:, None] * step_s
+            return env.rollout_targets(policy.module(times))
+        return env.rollout(steps, policy, break_when_any_done=True)
 
 
 def flip_traces(rollout: TensorDictBase) -> dict[str, np.ndarray]:
     """Reset + every step: time ``[T+1]`` (s), P_dc ``[T+1, 2]``, tuft electrodes ``[T+1, 2, 4]``, binder (mm)
-    ``[T+1]`` (mean over markers), page angle ``[T+1]`` (deg)."""
+    ``[T+1]`` (mean net offset over markers), marker track ``binder_yz_m`` ``[T+1, 3, 2]`` (m), page angle
+    ``[T+1]`` (deg)."""
     nxt = rollout["next"]
 
     def cat(key):
@@ -58,6 +69,7 @@ def flip_traces(rollout: TensorDictBase) -> dict[str, np.ndarray]:
         "pdc": cat(("tactile", "pdc")),
         "tuft": cat(("tactile", "electrodes"))[:, :, TUFT],
         "binder_mm": 1e3 * cat(("state", "binder_markers")).mean(axis=1),
+        "binder_yz_m": cat(("state", "binder_marker_yz")),
         "page_angle_deg": np.degrees(cat(("state", "page_angle"))[:, 0]),
     }
 
@@ -78,7 +90,8 @@ def flip_metrics(traces: dict[str, np.ndarray], move_s: float, late_fraction: fl
     return {
         "max_dpdc": float(dp.max()),
         "max_delectrode": float(de.max()),
-        "binder_displacement_mm": float(np.nanmax(traces["binder_mm"])),
+        "binder_displacement_mm": float(binder_displacement_mm(traces["binder_yz_m"])),
+        "max_binder_mm": float(np.nanmax(traces["binder_mm"])),
         "final_page_angle_deg": float(angle[-1]),
         "max_page_angle_deg": float(np.nanmax(angle)),
         "max_dpdc_late": mx(dp, late),

@@ -2,6 +2,7 @@
 
 from ._cable import CableEnv, CableWorldParams, default_cable_scene
 from ._page_flip import PageFlipEnv
+from ._page_pool import PageFlipRolloutPool
 from ._page_world import PAGE_WIDTHS_M, PageWorldParams, default_page_scene, page_flip_mjcf
 from ._mujoco import InstabilityMonitor, OffscreenRenderer, load_model
 from ._validation import check_action, coerce_params
@@ -14,6 +15,7 @@ __all__ = [
     "OffscreenRenderer",
     "PAGE_WIDTHS_M",
     "PageFlipEnv",
+    "PageFlipRolloutPool",
     "PageWorldParams",
     "PolarWorkspace",
     "check_action",

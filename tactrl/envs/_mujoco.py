@@ -50,18 +50,23 @@ class InstabilityMonitor:
         self._data = data
         self._counts = self._read()
 
+    _IDS = np.array([int(w) for w in _FATAL_WARNINGS])
+
     def _read(self) -> np.ndarray:
-        return np.array([self._data.warning[int(w)].number for w in _FATAL_WARNINGS], dtype=np.int64)
+        return self._data.warning.number[self._IDS].astype(np.int64)
 
     def reset(self) -> None:
         self._counts = self._read()
 
     def check(self) -> str | None:
         counts = self._read()
+        d = self._data
         new = counts > self._counts
+        finite = math.isfinite(float(d.qpos.sum() + d.qvel.sum()))  # a NaN or inf anywhere makes the sum so
+        if not new.any() and finite and math.isfinite(d.time):
+            return None
         self._counts = counts
         reasons = [msg for flag, msg in zip(new, _FATAL_WARNINGS.values()) if flag]
-        d = self._data
         if not (np.isfinite(d.qpos).all() and np.isfinite(d.qvel).all()):
             reasons.append("non-finite qpos/qvel")
         if not math.isfinite(d.time):

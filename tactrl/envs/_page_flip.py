@@ -23,7 +23,7 @@ from torchrl.envs import EnvBase
 from ..primitives import FlipGeometry, PlanarArm
 from ..sensors import BioTacModel, BioTacParams, FingertipContacts
 from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
-from ._seeding import EpisodeSeeder
+from ._seeding import RESET_SEED_KEY, EpisodeSeeder
 from ._page_world import PageWorldParams, page_flip_mjcf, page_flip_scene
 from ._validation import check_action, coerce_params
 
@@ -33,11 +33,100 @@ FINGERS = ("top", "bottom")  # named by where they are at home (above / below th
 JOINTS = ("J2", "J4", "J6")
 
 
+_EFC_OFFSETS = np.arange(3)
+
+
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
     idx = np.asarray(idx)
     if idx.size and np.all(np.diff(idx) == 1):
         return slice(int(idx[0]), int(idx[-1]) + 1)
     return idx
+
+
+# ---------------------------------------------------------------------- specs and observation assembly
+# Module-level so a hardware env can share them (issue 11): the keys, shapes, dtypes and bounds of the page task.
+
+def page_flip_specs(joint_limits: np.ndarray, pixels_hw: tuple[int, int] | None = None) -> dict[str, Composite]:
+    """The page task's TorchRL specs: ``{"observation", "action", "reward", "done"}`` (unbatched).
+
+    ``joint_limits`` ``[3, 2]`` (rad) bound the action and ``("safety","applied_action")``; ``pixels_hw`` adds
+    ``"pixels"`` ``[H, W, 3]`` uint8.
+    """
+    f32, f64 = torch.float32, torch.float64
+    lim = torch.as_tensor(np.asarray(joint_limits), dtype=f32)
+    flag = lambda: Binary(n=1, shape=(1,), dtype=torch.bool)  # noqa: E731
+    nf, ne, na = len(FINGERS), BioTacModel.num_electrodes, BioTacModel.pac_samples
+    counts = lambda *shape: Bounded(low=0.0, high=4095.0, shape=shape, dtype=f32)  # noqa: E731
+    obs = Composite(
+        tactile=Composite(pdc=counts(nf), pac=counts(nf, na), electrodes=counts(nf, ne), tdc=counts(nf),
+                          tac=counts(nf)),
+        joints=Composite(pos=Unbounded(shape=(3,), dtype=f32), vel=Unbounded(shape=(3,), dtype=f32)),
+        state=Composite(binder_markers=Unbounded(shape=(3,), dtype=f32),
+                        binder_marker_yz=Unbounded(shape=(3, 2), dtype=f32),
+                        page_angle=Unbounded(shape=(1,), dtype=f32),
+                        pinch_pos=Unbounded(shape=(3,), dtype=f32)),
+        safety=Composite(applied_action=Bounded(low=lim[:, 0], high=lim[:, 1], shape=(3,), dtype=f32),
+                         clipped=flag(), unstable=flag()),
+        time=Composite(sim=Unbounded(shape=(1,), dtype=f64)),
+        meta=Composite(episode_seed=Unbounded(shape=(1,), dtype=torch.int64)),
+    )
+    if pixels_hw is not None:
+        obs["pixels"] = Bounded(low=0, high=255, shape=(int(pixels_hw[0]), int(pixels_hw[1]), 3), dtype=torch.uint8)
+    return {"observation": obs,
+            "action": Bounded(low=lim[:, 0], high=lim[:, 1], shape=(3,), dtype=f32),
+            "reward": Unbounded(shape=(1,), dtype=f32),
+            "done": Composite(done=flag(), terminated=flag(), truncated=flag())}
+
+
+def observation_leaves(spec: Composite) -> dict[tuple[str, ...], tuple[tuple[int, ...], np.dtype]]:
+    """Every leaf of an observation spec: key tuple -> (shape, numpy dtype)."""
+    out = {}
+    for key in spec.keys(True, True):
+        key = key if isinstance(key, tuple) else (key,)
+        leaf = spec[key]
+        out[key] = (tuple(leaf.shape), torch.empty((), dtype=leaf.dtype).numpy().dtype)
+    return out
+
+
+def assemble_observation(frame: dict, leaves: dict) -> dict:
+    """One observation frame (numpy values by key) -> a nested dict of tensors in the spec's shapes and dtypes.
+
+    Values are converted exactly as :func:`_write_frame` does into a rollout's buffers (numpy casting), so a
+    step-by-step rollout and :meth:`PageFlipEnv.rollout_targets` agree bit for bit."""
+    flat = {}
+    for key, (shape, dtype) in leaves.items():
+        arr = np.empty(shape, dtype=dtype)
+        arr[...] = frame[key]
+        flat[key] = torch.from_numpy(arr)
+    return _nest(flat)
+
+
+def _write_frame(buffers: dict, row: int, frame: dict) -> None:
+    for key, buf in buffers.items():
+        buf[row] = frame[key]
+
+
+def _nest(flat: dict) -> dict:
+    out: dict = {}
+    for key, value in flat.items():
+        node = out
+        for part in key[:-1]:
+            node = node.setdefault(part, {})
+        node[key[-1]] = value
+    return out
+
+
+def check_joint_targets(targets: np.ndarray, limits: np.ndarray, key: str = "action") -> None:
+    """``ValueError`` naming ``key``, the row (for a trajectory) and the joint of the first target ``[T, 3]`` (rad)
+    outside ``limits`` ``[3, 2]``."""
+    bad = (targets < limits[:, 0]) | (targets > limits[:, 1])
+    if bad.any():
+        row, j = (int(v) for v in np.argwhere(bad)[0])
+        where = f"row {row}: " if targets.shape[0] > 1 or key != "action" else ""
+        raise ValueError(
+            f"{key!r} must be joint position targets (rad) inside the arm's limits, shape "
+            f"{'[T, 3]' if key != 'action' else '[3]'}; {where}{JOINTS[j]} target {targets[row, j]:.4f} is outside "
+            f"[{limits[j, 0]:.4f}, {limits[j, 1]:.4f}]")
 
 
 class PageFlipEnv(MjEnvCommon, EnvBase):
@@ -52,13 +141,19 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
     - ``("tactile","pdc")`` ``[2]``, ``("tactile","pac")`` ``[2, 22]``, ``("tactile","electrodes")`` ``[2, 19]``,
       ``("tactile","tdc")``, ``("tactile","tac")`` ``[2]``: BioTac counts, fingers (top, bottom).
     - ``("joints","pos")`` ``[3]`` (rad), ``("joints","vel")`` ``[3]`` (rad/s).
-    - ``("state","binder_markers")`` ``[3]``: y–z displacement of each binder marker since reset (m);
+    - ``("state","binder_markers")`` ``[3]``: y–z displacement of each binder marker since reset (m), the norms of
+      ``("state","binder_marker_yz")`` ``[3, 2]`` (the displacement vectors, m: what
+      :func:`tactrl.sensors.binder_displacement_mm` integrates into D of eq. 2.20);
       ``("state","page_angle")`` ``[1]``: angle of the spine -> free-edge line in the binder frame (rad, 0 flat,
       pi flipped); ``("state","pinch_pos")`` ``[3]``: pinch pose (y, z m, phi rad). Privileged, never learning inputs.
     - ``("safety","applied_action")`` ``[3]``: the targets actually sent (after rate clipping);
       ``("safety","clipped")``, ``("safety","unstable")`` ``[1]`` bool.
     - ``("time","sim")`` ``[1]`` float64: seconds since the episode started.
     - ``("meta","episode_seed")`` ``[1]`` int64: this episode's seed (``("meta","reset_seed")`` replays it).
+
+    Open-loop trajectories (a DMP rollout, a demonstration) run fastest through :meth:`rollout_targets`, which
+    gives the same TensorDict as ``env.rollout`` bit for bit; :class:`PageFlipRolloutPool` runs them in
+    worker processes.
 
     Args:
         world: :class:`PageWorldParams` (or a mapping of its fields).
@@ -117,7 +212,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         self._marker0 = np.zeros((3, 3))
         self._t0 = 0.0
         self._steps = 0
-        self._last_tactile: dict[str, np.ndarray] | None = None
+        self._last_reading = None
         self._make_specs()
         if seed is not None:
             self.set_seed(seed)
@@ -175,65 +270,54 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
-        f32, f64 = torch.float32, torch.float64
-        lim = torch.as_tensor(self.joint_limits, dtype=f32)
-        flag = lambda: Binary(n=1, shape=(1,), dtype=torch.bool)  # noqa: E731
-        nf, ne, na = len(FINGERS), BioTacModel.num_electrodes, BioTacModel.pac_samples
-        counts = lambda *shape: Bounded(low=0.0, high=4095.0, shape=shape, dtype=f32)  # noqa: E731
-        obs = Composite(
-            tactile=Composite(pdc=counts(nf), pac=counts(nf, na), electrodes=counts(nf, ne), tdc=counts(nf),
-                              tac=counts(nf)),
-            joints=Composite(pos=Unbounded(shape=(3,), dtype=f32), vel=Unbounded(shape=(3,), dtype=f32)),
-            state=Composite(binder_markers=Unbounded(shape=(3,), dtype=f32),
-                            page_angle=Unbounded(shape=(1,), dtype=f32),
-                            pinch_pos=Unbounded(shape=(3,), dtype=f32)),
-            safety=Composite(applied_action=Bounded(low=lim[:, 0], high=lim[:, 1], shape=(3,), dtype=f32),
-                             clipped=flag(), unstable=flag()),
-            time=Composite(sim=Unbounded(shape=(1,), dtype=f64)),
-            meta=Composite(episode_seed=Unbounded(shape=(1,), dtype=torch.int64)),
-        )
-        if self.from_pixels:
-            obs["pixels"] = Bounded(low=0, high=255, shape=(self.world.render_height, self.world.render_width, 3),
-                                    dtype=torch.uint8)
-        self.observation_spec = obs
-        self.action_spec = Bounded(low=lim[:, 0], high=lim[:, 1], shape=(3,), dtype=f32)
-        self.reward_spec = Unbounded(shape=(1,), dtype=f32)
-        self.full_done_spec = Composite(done=flag(), terminated=flag(), truncated=flag())
+        specs = page_flip_specs(self.joint_limits, pixels_hw=(self.world.render_height, self.world.render_width)
+                                if self.from_pixels else None)
+        self.observation_spec = specs["observation"]
+        self.action_spec = specs["action"]
+        self.reward_spec = specs["reward"]
+        self.full_done_spec = specs["done"]
+        self._leaves = observation_leaves(self.observation_spec)
 
     # ------------------------------------------------------------------ sensing
     def _contacts(self) -> FingertipContacts:
         """Contacts on the fingertips, in each BioTac's frame (mm, N)."""
-        m, d = self._model, self._data
+        d = self._data
         n = d.ncon
         if n == 0:
             return FingertipContacts()
         con = d.contact
-        geom = con.geom[:n]
-        f1, f2 = self._geom_finger[geom[:, 0]], self._geom_finger[geom[:, 1]]
+        fg = self._geom_finger[con.geom[:n]]  # [n, 2] finger of geom1, geom2 (-1: not a fingertip)
         adr = con.efc_address[:n]
-        keep = ((f1 >= 0) | (f2 >= 0)) & (adr >= 0)
-        if not keep.any():
+        keep = ((fg[:, 0] >= 0) | (fg[:, 1] >= 0)) & (adr >= 0)
+        idx = np.flatnonzero(keep)
+        if idx.size == 0:
             return FingertipContacts()
-        idx = np.nonzero(keep)[0]
-        finger = np.where(f2[idx] >= 0, f2[idx], f1[idx])
-        sign = np.where(f2[idx] >= 0, 1.0, -1.0)  # contact normal points from geom1 to geom2
+        f2 = fg[idx, 1]
+        on2 = f2 >= 0
+        finger = np.where(on2, f2, fg[idx, 0])
+        sign = np.where(on2, 1.0, -1.0)  # contact normal points from geom1 to geom2
         adr = adr[idx]
-        dim = con.dim[idx]
-        fn = d.efc_force[adr]
-        ft1 = np.where(dim > 1, d.efc_force[np.minimum(adr + 1, d.nefc - 1)], 0.0)
-        ft2 = np.where(dim > 1, d.efc_force[np.minimum(adr + 2, d.nefc - 1)], 0.0)
-        frame = con.frame[idx].reshape(-1, 3, 3)
-        force_w = sign[:, None] * (fn[:, None] * frame[:, 0] + ft1[:, None] * frame[:, 1] + ft2[:, None] * frame[:, 2])
-        body = self._finger_body[finger]
-        rot = d.xmat[body].reshape(-1, 3, 3)  # columns: finger x, y, z in world
-        u_ax = rot[:, :, 1]
-        w_ax = rot[:, :, 2] * self._closing_sign[finger][:, None]
-        v_ax = np.cross(w_ax, u_ax)
-        origin = d.xpos[body] + w_ax * self._pad_half
-        rel = con.pos[idx] - origin
-        pos_mm = 1e3 * np.stack([np.einsum("ki,ki->k", rel, ax) for ax in (u_ax, v_ax, w_ax)], axis=-1)
-        tang = np.stack([np.einsum("ki,ki->k", force_w, ax) for ax in (u_ax, v_ax)], axis=-1)
-        return FingertipContacts(sensor=finger.astype(np.int64), position_mm=pos_mm, normal_n=np.maximum(fn, 0.0),
+        rows = adr[:, None] + _EFC_OFFSETS  # normal, tangential 1, tangential 2 (elliptic cones)
+        np.minimum(rows, d.nefc - 1, out=rows)
+        f_c = d.efc_force[rows]  # [K, 3] in the contact frame
+        f_c[con.dim[idx] == 1, 1:] = 0.0
+        frame = con.frame[idx].reshape(-1, 3, 3)  # rows: normal, t1, t2 (world)
+        force_w = ((f_c * sign[:, None])[:, None, :] @ frame)[:, 0]  # [K, 3] on the fingertip, world
+        # finger frames: x, y, z columns of xmat; world -> finger is v @ R; sensor (u, v, w) = (y, -c x, c z - h)
+        body = self._finger_body
+        rot = d.xmat[body].reshape(-1, 3, 3)[finger]  # [K, 3, 3]
+        c = self._closing_sign[finger]
+        rel = ((con.pos[idx] - d.xpos[body][finger])[:, None, :] @ rot)[:, 0]
+        fl = (force_w[:, None, :] @ rot)[:, 0]
+        pos_mm = np.empty((idx.size, 3))
+        pos_mm[:, 0] = rel[:, 1]
+        pos_mm[:, 1] = -c * rel[:, 0]
+        pos_mm[:, 2] = c * rel[:, 2] - self._pad_half
+        pos_mm *= 1e3
+        tang = np.empty((idx.size, 2))
+        tang[:, 0] = fl[:, 1]
+        tang[:, 1] = -c * fl[:, 0]
+        return FingertipContacts(sensor=finger, position_mm=pos_mm, normal_n=np.maximum(f_c[:, 0], 0.0),
                                  tangential_n=tang)
 
     def page_angle(self) -> float:
@@ -244,64 +328,23 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         a = math.atan2(local[2], local[1])
         return a + 2 * math.pi if a < -math.pi / 2 else a
 
+    def binder_marker_yz(self) -> np.ndarray:
+        """y–z displacement vector of each binder marker since reset ``[3, 2]`` (m)."""
+        return self._data.site_xpos[self._markers][:, 1:] - self._marker0[:, 1:]
+
     def binder_markers(self) -> np.ndarray:
         """y–z displacement of each binder marker since reset ``[3]`` (m)."""
-        delta = self._data.site_xpos[self._markers] - self._marker0
-        return np.linalg.norm(delta[:, 1:], axis=-1)
+        return np.linalg.norm(self.binder_marker_yz(), axis=-1)
 
     def pinch_pose(self) -> np.ndarray:
         d = self._data
         q = d.qpos[self._qadr]
         return np.array([d.site_xpos[self._pinch_site][1], d.site_xpos[self._pinch_site][2], float(np.sum(q))])
 
-    # ------------------------------------------------------------------ EnvBase
-    def _set_seed(self, seed: int | None) -> None:
-        self._seeder.set_base(seed)
-        if seed is not None:
-            self.sensor.seed(int(np.random.default_rng(seed).integers(2**63 - 1)))  # the units themselves
-
-    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        m, d, w = self._model, self._data, self.world
-        self._episode_seed = self._seeder.next(tensordict)
-        self.sensor.reseed_noise(self._episode_seed)
-        mujoco.mj_resetData(m, d)
-        d.qpos[self._qadr] = self.home_joints
-        d.ctrl[self._act_pos] = self.home_joints
-        d.ctrl[self._act_vel] = 0.0
-        d.ctrl[self._act_finger] = self._finger_close
-        mujoco.mj_forward(m, d)
-        self._monitor.reset()
-        n_settle = int(round(w.settle_s / w.timestep_s))
-        if n_settle:
-            mujoco.mj_step(m, d, nstep=n_settle)
-        reason = self._monitor.check()
-        if reason is not None:
-            raise RuntimeError(f"PageFlipEnv: physics unstable while gripping the page at reset ({reason})")
-        self._marker0 = d.site_xpos[self._markers].copy()
-        self._target = self.home_joints.copy()
-        self.sensor.reset()
-        force = d.sensordata[self._touch_adr].copy()
-        self.sensor._f_lp[:] = force  # the grip has settled: the fluid is at its loaded pressure
-        self.sensor._f_prev[:] = force
-        self._t0 = d.time
-        self._steps = 0
-        self._last_tactile = None
-        reading = self.sensor.step(self._contacts(), np.repeat(force[:, None], self._substeps, 1))
-        false = np.zeros(1, dtype=bool)
-        return self._observation(reading, self._target, false, false, reset=True)
-
-    def _check_targets(self, action: np.ndarray) -> None:
-        lim = self.joint_limits
-        bad = (action < lim[:, 0]) | (action > lim[:, 1])
-        if bad.any():
-            j = int(np.argmax(bad))
-            raise ValueError(
-                f"'action' must be joint position targets (rad) inside the arm's limits, shape [3]; "
-                f"{JOINTS[j]} target {action[j]:.4f} is outside [{lim[j, 0]:.4f}, {lim[j, 1]:.4f}]")
-
-    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        action = check_action(tensordict.get("action", None), (3,), "action")
-        self._check_targets(action)
+    # ------------------------------------------------------------------ one control period (both paths)
+    def _advance(self, action: np.ndarray) -> tuple[np.ndarray, bool, np.ndarray]:
+        """Rate-clip ``action`` (checked targets ``[3]``, rad), ramp the joint targets to it over the substeps.
+        Returns the targets sent ``[3]``, whether they were clipped, the touch force per substep ``[2, n_sub]`` (N)."""
         m, d = self._model, self._data
         step_s = self.world.step_s
         delta = action - self._target
@@ -324,48 +367,156 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
             ctrl[pos] = ramp[k]
             step(m, d)
             forces[k] = sensordata[touch]
-        forces = forces.T
         ctrl[self._act_vel] = 0.0
         self._target = target
         self._steps += 1
+        return target, clipped, forces.T
+
+    def _frame(self, forces: np.ndarray | None, applied: np.ndarray, clipped: bool, unstable: bool) -> dict:
+        """One observation as numpy values by key (``forces`` None: read the sensor at reset, already settled)."""
+        d = self._data
+        if unstable:  # never hand out garbage: repeat the last valid reading, NaN the ground truth
+            reading = self._last_reading
+            nan3 = np.full(3, math.nan)
+            angle, yz, markers, pinch, qpos, qvel = math.nan, np.full((3, 2), math.nan), nan3, nan3, nan3, nan3
+        else:
+            reading = self.sensor.step(self._contacts(), forces)
+            self._last_reading = reading
+            angle, yz, pinch = self.page_angle(), self.binder_marker_yz(), self.pinch_pose()
+            markers = np.linalg.norm(yz, axis=-1)
+            qpos, qvel = d.qpos[self._qadr], d.qvel[self._dadr]
+        frame = {
+            ("tactile", "pdc"): reading.pdc, ("tactile", "pac"): reading.pac,
+            ("tactile", "electrodes"): reading.electrodes, ("tactile", "tdc"): reading.tdc,
+            ("tactile", "tac"): reading.tac,
+            ("joints", "pos"): qpos, ("joints", "vel"): qvel,
+            ("state", "binder_markers"): markers, ("state", "binder_marker_yz"): yz,
+            ("state", "page_angle"): angle, ("state", "pinch_pos"): pinch,
+            ("safety", "applied_action"): applied, ("safety", "clipped"): clipped, ("safety", "unstable"): unstable,
+            ("time", "sim"): d.time - self._t0,
+            ("meta", "episode_seed"): self._episode_seed,
+        }
+        if self.from_pixels:
+            frame[("pixels",)] = self.render()
+        return frame
+
+    def _truncates(self, unstable: bool) -> bool:
+        return unstable or self._steps >= int(self.world.episode_steps)
+
+    # ------------------------------------------------------------------ EnvBase
+    def _set_seed(self, seed: int | None) -> None:
+        self._seeder.set_base(seed)
+        if seed is not None:
+            self.sensor.seed(int(np.random.default_rng(seed).integers(2**63 - 1)))  # the units themselves
+
+    def _reset_world(self, tensordict: TensorDictBase | None = None) -> dict:
+        """Home pose, page gripped and settled, sensors at their loaded rest; the first frame (numpy)."""
+        m, d, w = self._model, self._data, self.world
+        self._episode_seed = self._seeder.next(tensordict)
+        self.sensor.reseed_noise(self._episode_seed)
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._qadr] = self.home_joints
+        d.ctrl[self._act_pos] = self.home_joints
+        d.ctrl[self._act_vel] = 0.0
+        d.ctrl[self._act_finger] = self._finger_close
+        mujoco.mj_forward(m, d)
+        self._monitor.reset()
+        n_settle = int(round(w.settle_s / w.timestep_s))
+        if n_settle:
+            mujoco.mj_step(m, d, nstep=n_settle)
+        reason = self._monitor.check()
+        if reason is not None:
+            raise RuntimeError(f"PageFlipEnv: physics unstable while gripping the page at reset ({reason})")
+        self._marker0 = d.site_xpos[self._markers].copy()
+        self._target = self.home_joints.copy()
+        force = d.sensordata[self._touch_adr].copy()
+        self.sensor.reset(loaded_force_n=force)  # the grip has settled: the fluid is at its loaded pressure
+        self._t0 = d.time
+        self._steps = 0
+        self._last_reading = None
+        return self._frame(np.repeat(force[:, None], self._substeps, 1), self._target, False, False)
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        frame = self._reset_world(tensordict)
+        return self._as_tensordict(frame, reset=True, truncated=False)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        action = check_action(tensordict.get("action", None), (3,), "action")
+        check_joint_targets(action[None], self.joint_limits, "action")
+        target, clipped, forces = self._advance(action)
         reason = self._monitor.check()
         unstable = reason is not None
         if unstable:
             log.warning("PageFlipEnv: truncating episode at step %d: MuJoCo instability (%s)", self._steps, reason)
-            reading = None
-        else:
-            reading = self.sensor.step(self._contacts(), forces)
-        flag = lambda b: np.array([bool(b)])  # noqa: E731
-        return self._observation(reading, target, flag(clipped), flag(unstable))
+        frame = self._frame(forces, target, clipped, unstable)
+        return self._as_tensordict(frame, reset=False, truncated=self._truncates(unstable))
 
-    def _observation(self, reading, applied: np.ndarray, clipped, unstable, reset: bool = False) -> TensorDict:
-        d = self._data
-        f32 = torch.float32
-        if reading is None:  # unstable: never hand out garbage, repeat the last valid reading
-            tactile = self._last_tactile
-            angle, markers, pinch = math.nan, np.full(3, math.nan), np.full(3, math.nan)
-            qpos, qvel = np.full(3, math.nan), np.full(3, math.nan)
-        else:
-            tactile = {"pdc": reading.pdc, "pac": reading.pac, "electrodes": reading.electrodes, "tdc": reading.tdc,
-                       "tac": reading.tac}
-            self._last_tactile = tactile
-            angle, markers, pinch = self.page_angle(), self.binder_markers(), self.pinch_pose()
-            qpos, qvel = d.qpos[self._qadr], d.qvel[self._dadr]
-        out = {
-            "tactile": {k: torch.as_tensor(v, dtype=f32) for k, v in tactile.items()},
-            "joints": {"pos": torch.as_tensor(qpos, dtype=f32), "vel": torch.as_tensor(qvel, dtype=f32)},
-            "state": {"binder_markers": torch.as_tensor(markers, dtype=f32),
-                      "page_angle": torch.tensor([angle], dtype=f32),
-                      "pinch_pos": torch.as_tensor(pinch, dtype=f32)},
-            "safety": {"applied_action": torch.as_tensor(applied, dtype=f32), "clipped": torch.as_tensor(clipped),
-                       "unstable": torch.as_tensor(unstable)},
-            "time": {"sim": torch.tensor([d.time - self._t0], dtype=torch.float64)},
-            "meta": {"episode_seed": torch.tensor([self._episode_seed], dtype=torch.int64)},
-        }
-        if self.from_pixels:
-            out["pixels"] = torch.from_numpy(self.render())
-        self._episode_flags(out, reset, bool(unstable[0]) or self._steps >= int(self.world.episode_steps))
+    def _as_tensordict(self, frame: dict, reset: bool, truncated: bool) -> TensorDict:
+        out = assemble_observation(frame, self._leaves)
+        self._episode_flags(out, reset, truncated)
         return TensorDict(out, batch_size=[], device=self.device)
+
+    # ------------------------------------------------------------------ fast open-loop path
+    def rollout_targets(self, targets: np.ndarray | torch.Tensor, reset_seed: int | None = None) -> TensorDict:
+        """Reset, then play a whole joint-target trajectory open loop, without TorchRL in the loop.
+
+        Gives exactly (bit for bit) what ``env.rollout(T, policy, break_when_any_done=True)`` gives for a policy
+        that emits ``targets[t]`` at step ``t``, from the same env state and seed: the same keys (root and
+        ``"next"``), shapes and dtypes, the same physics and BioTac draws. Both paths run the same per-step code
+        (:meth:`_advance`, then the sensors); this one fills numpy buffers in place and builds one TensorDict at the
+        end. Stops, like ``env.rollout``, after the step that ends the episode (``episode_steps`` or instability).
+
+        Args:
+            targets: ``[T, 3]`` joint position targets (rad) for J2, J4, J6, one per 10 ms step; rounded to float32
+                (the action spec's dtype) as a policy's actions are. Every row is checked (finite, inside the
+                joint limits) before any physics; a bad row is a ``ValueError`` naming the row and joint.
+            reset_seed: replay the episode of this seed (as ``reset(TensorDict({("meta","reset_seed"): s}))``);
+                None: the env's next episode.
+
+        Returns: a TensorDict ``[T']`` (T' <= T) with the keys of a step-by-step rollout.
+        """
+        raw = targets.detach().cpu().numpy() if isinstance(targets, torch.Tensor) else np.asarray(targets)
+        if raw.ndim != 2 or raw.shape[1] != 3 or raw.shape[0] < 1:
+            raise ValueError(f"'targets' must have shape [T, 3] with T >= 1, got {list(raw.shape)}")
+        actions = raw.astype(np.float32)
+        commands = actions.astype(np.float64)
+        if not np.isfinite(commands).all():
+            row = int(np.argmax(~np.isfinite(commands).all(axis=1)))
+            raise ValueError(f"'targets' must be finite; row {row} is {commands[row].tolist()}")
+        check_joint_targets(commands, self.joint_limits, "targets")
+        seed_td = None
+        if reset_seed is not None:
+            seed_td = TensorDict({RESET_SEED_KEY: torch.tensor([int(reset_seed)], dtype=torch.int64)}, [])
+        n = commands.shape[0]
+        buffers = {key: np.empty((n + 1, *shape), dtype=dtype) for key, (shape, dtype) in self._leaves.items()}
+        _write_frame(buffers, 0, self._reset_world(seed_td))
+        steps = n
+        truncated = False
+        for t in range(n):
+            target, clipped, forces = self._advance(commands[t])
+            reason = self._monitor.check()
+            unstable = reason is not None
+            if unstable:
+                log.warning("PageFlipEnv: truncating episode at step %d: MuJoCo instability (%s)", self._steps, reason)
+            _write_frame(buffers, t + 1, self._frame(forces, target, clipped, unstable))
+            if self._truncates(unstable):
+                steps, truncated = t + 1, True
+                break
+        obs = {key: torch.from_numpy(buf[:steps + 1]) for key, buf in buffers.items()}
+        false = torch.zeros(steps, 1, dtype=torch.bool)
+        done = false.clone()
+        done[-1] = truncated
+        root = {key: v[:-1] for key, v in obs.items()}
+        root.update({("action",): torch.from_numpy(actions[:steps]), ("done",): false, ("terminated",): false.clone(),
+                     ("truncated",): false.clone()})
+        if reset_seed is not None:
+            root[RESET_SEED_KEY] = seed_td[RESET_SEED_KEY].expand(steps, 1).clone()
+        nxt = {key: v[1:] for key, v in obs.items()}
+        nxt.update({("reward",): torch.zeros(steps, 1, dtype=torch.float32), ("done",): done,
+                    ("terminated",): false.clone(), ("truncated",): done.clone()})
+        out = TensorDict(_nest(root), batch_size=[steps], device=self.device)
+        out["next"] = TensorDict(_nest(nxt), batch_size=[steps], device=self.device)
+        return out
 
     def mjcf_attachments(self) -> list[tuple[str, bytes, str]]:
         """The MJCF this env runs (generated from its parameters, or its ``model_path`` scene) as

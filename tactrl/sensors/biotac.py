@@ -146,12 +146,22 @@ class BioTacReading:
         """All 44 channels per sensor ``[S, 44]``: P_dc, P_ac x 22, E1..E19, T_dc, T_ac."""
         return np.concatenate([self.pdc[:, None], self.pac, self.electrodes, self.tdc[:, None], self.tac[:, None]], 1)
 
+    @classmethod
+    def from_channels(cls, ch: np.ndarray) -> "BioTacReading":
+        """Views of ``ch`` ``[S, 44]`` (:meth:`channels` order) as a reading."""
+        a = PAC_SAMPLES
+        return cls(pdc=ch[:, 0], pac=ch[:, 1:1 + a], electrodes=ch[:, 1 + a:1 + a + NUM_ELECTRODES], tdc=ch[:, -2],
+                   tac=ch[:, -1])
+
 
 class BioTacModel:
     """Batched BioTac model for ``n_sensors`` fingertips with state (filters, drift, temperature).
 
     Call :meth:`reset` at the start of an episode, then :meth:`step` once per 100 Hz sample with the
-    contacts at the sample time and the total normal force per physics substep ``[S, n_sub]``.
+    contacts at the sample time and the total normal force per physics substep ``[S, n_sub]``. One step costs a
+    few tens of microseconds: the linear filters are precomputed per ``n_sub`` as matrices (P_ac's interpolation
+    to 2200 Hz and its high-pass, P_dc's zero-order-hold low-pass) and all 44 channels are noised and quantised
+    as one ``[S, 44]`` array.
     """
 
     num_electrodes = NUM_ELECTRODES
@@ -164,13 +174,21 @@ class BioTacModel:
         self.params = params if params is not None else BioTacParams()
         self.n_sensors = int(n_sensors)
         self.electrodes_mm = ELECTRODES_MM.copy()
+        self._electrode_sq = (self.electrodes_mm**2).sum(axis=1)  # [19]
+        self._sensor_ids = np.arange(self.n_sensors)[:, None]
         p = self.params
         rc = 1.0 / (2 * np.pi * p.pac_cutoff_hz)
         a = rc / (rc + p.step_s / PAC_SAMPLES)
         k = np.arange(PAC_SAMPLES)
+        self._pac_a = a
         self._pac_decay = a ** (k + 1)  # [22]
         self._pac_kernel = np.tril(a ** (k[:, None] - k[None, :] + 1.0))  # [22, 22]
         self._spread = (np.arange(int(p.patch_samples)) + 0.5) / int(p.patch_samples)  # ray fractions (0, 1)
+        self._filters: dict[int, tuple[np.ndarray, float, np.ndarray]] = {}
+        # per-channel noise std of the [S, 44] channel block (P_dc, P_ac x 22, E x 19, T_dc, T_ac)
+        self._noise_std = np.concatenate([[p.pdc_noise_counts], np.full(PAC_SAMPLES, p.pac_noise_counts),
+                                          np.full(NUM_ELECTRODES, p.electrode_noise_counts),
+                                          [p.tdc_noise_counts, p.tac_noise_counts]])
         self.seed(seed)
 
     def seed(self, seed: int | None) -> None:
@@ -186,39 +204,57 @@ class BioTacModel:
         """Reseed the noise only (a new episode), keeping this unit's electrode baselines."""
         self._rng = np.random.default_rng(seed)
 
-    def reset(self) -> None:
-        """Fingertips at thermal equilibrium, no contact, no drift, filters at rest."""
+    def reset(self, loaded_force_n: np.ndarray | None = None) -> None:
+        """Fingertips at thermal equilibrium, no drift, filters at rest: unloaded, or (``loaded_force_n`` ``[S]``, N)
+        with a grip that has already settled, so the fluid sits at its loaded pressure and P_ac at rest."""
         s = self.n_sensors
         p = self.params
-        self._f_lp = np.zeros(s)
-        self._f_prev = np.zeros(s)
+        force = np.zeros(s) if loaded_force_n is None else np.asarray(loaded_force_n, dtype=np.float64).reshape(s)
+        self._f_lp = force.copy()
+        self._f_prev = force.copy()
         self._hp = np.zeros(s)
         self._drift = np.zeros(s)
         self._temp = np.full(s, p.core_temperature_c)
+
+    # ------------------------------------------------------------------ linear filters
+    def _filter_matrices(self, n_sub: int) -> tuple[np.ndarray, float, np.ndarray]:
+        """For ``n_sub`` physics substeps per sample: ``G [n_sub+1, 22]`` with y = hp a^(k+1) + [F_prev, F] @ G
+        (linear interpolation to the 22 P_ac sample times in (t - dt, t], then the high-pass recursion
+        y[k] = a (y[k-1] + x[k] - x[k-1])), P_dc's per-step decay a_sub^n_sub and its substep weights ``w [n_sub]``."""
+        hit = self._filters.get(n_sub)
+        if hit is not None:
+            return hit
+        xp = np.concatenate([[0.0], np.arange(1, n_sub + 1) / n_sub])
+        t_pac = np.arange(1, PAC_SAMPLES + 1) / PAC_SAMPLES
+        interp = np.stack([np.interp(t_pac, xp, np.eye(n_sub + 1)[i]) for i in range(n_sub + 1)])  # [n+1, 22]
+        prev = np.concatenate([np.eye(n_sub + 1)[:, :1], interp[:, :-1]], axis=1)  # x[k-1], x[-1] = F_prev
+        g = (interp - prev) @ self._pac_kernel.T
+        a_sub = float(np.exp(-self.params.step_s / (n_sub * self.params.pdc_time_constant_s)))
+        w = (1 - a_sub) * a_sub ** np.arange(n_sub - 1, -1, -1)
+        self._filters[n_sub] = (g, a_sub**n_sub, w)
+        return self._filters[n_sub]
 
     # ------------------------------------------------------------------ noise-free pieces
     def electrode_signal(self, contacts: FingertipContacts) -> np.ndarray:
         """Skin-deformation drive s_j ``[S, 19]`` (N-weighted kernel sums)."""
         p = self.params
-        out = np.zeros((self.n_sensors, NUM_ELECTRODES))
         if contacts.normal_n.size == 0:
-            return out
+            return np.zeros((self.n_sensors, NUM_ELECTRODES))
         # the skin carries each vertex's load along the ray from the patch's centre of pressure to it
         sensor, pos, fn = contacts.sensor, contacts.position_mm, contacts.normal_n
-        total = np.bincount(sensor, weights=fn, minlength=self.n_sensors)
-        cop = np.stack([np.bincount(sensor, weights=fn * pos[:, i], minlength=self.n_sensors) for i in range(3)], -1)
-        cop = cop / np.maximum(total, 1e-12)[:, None]
+        onehot = (sensor[None, :] == self._sensor_ids).astype(np.float64)  # [S, K]
+        total = onehot @ fn
+        cop = (onehot @ (fn[:, None] * pos)) / np.maximum(total, 1e-12)[:, None]
         c = cop[sensor]  # [K, 3]
-        fr = self._spread[None, :, None]
-        pts = c[:, None, :] + fr * (pos - c)[:, None, :]  # [K, R, 3]
-        rel = self.electrodes_mm[None, None, :, :] - pts[:, :, None, :]  # [K, R, 19, 3]
-        k = np.exp(-np.einsum("krji,krji->krj", rel, rel) / (2 * p.electrode_kernel_mm**2)).mean(axis=1)  # [K, 19]
-        drive = fn[:, None] * k
+        pts = (c[:, None, :] + self._spread[None, :, None] * (pos - c)[:, None, :]).reshape(-1, 3)  # [K*R, 3]
+        # |x_j - x|^2 = |x_j|^2 - 2 x_j.x + |x|^2, for all electrodes j at once
+        d2 = (pts * pts).sum(axis=1)[:, None] + self._electrode_sq - 2.0 * (pts @ self.electrodes_mm.T)
+        k = np.exp(d2 * (-0.5 / p.electrode_kernel_mm**2)).reshape(len(fn), -1, NUM_ELECTRODES).mean(axis=1)
+        weight = fn[:, None]
         if p.electrode_shear_gain > 0:
-            du = (self.electrodes_mm[None, :, 0] - c[:, :1]) / p.electrode_kernel_mm
-            drive = drive + p.electrode_shear_gain * contacts.tangential_n[:, :1] * du * k
-        np.add.at(out, sensor, drive)
-        return out
+            du = (self.electrodes_mm[None, :, 0] - c[:, :1]) / p.electrode_kernel_mm  # [K, 19]
+            weight = weight + p.electrode_shear_gain * contacts.tangential_n[:, :1] * du
+        return onehot @ (weight * k)
 
     def electrodes_from_signal(self, signal: np.ndarray) -> np.ndarray:
         p = self.params
@@ -241,52 +277,52 @@ class BioTacModel:
             force_history_n: ``[S, n_sub]`` total normal force at the physics substeps within the step (the last
                 column is the sample time); None: the contacts' total, held over the step.
             noise: add sensor noise and drift (False: the deterministic response, for tests).
+
+        Returns: the reading; its five fields are views of one ``[S, 44]`` array in :meth:`BioTacReading.channels`
+        order (a new array each step).
         """
         p, s, dt = self.params, self.n_sensors, self.params.step_s
-        total = contacts.total_normal(s)
-        hist = total[:, None] if force_history_n is None else np.asarray(force_history_n, dtype=np.float64)
-        if hist.shape[0] != s:
-            raise ValueError(f"force_history_n must have {s} rows (one per sensor), got shape {list(hist.shape)}")
+        if force_history_n is None:
+            hist = contacts.total_normal(s)[:, None]
+        else:
+            hist = np.asarray(force_history_n, dtype=np.float64)
+            if hist.ndim != 2 or hist.shape[0] != s:
+                raise ValueError(f"force_history_n must have {s} rows (one per sensor), got shape {list(hist.shape)}")
         n_sub = hist.shape[1]
-        # P_ac: the force at 22 sample times in (t - dt, t], linear between physics substeps, then high-pass
-        t_sub = np.arange(1, n_sub + 1) / n_sub
-        t_pac = np.arange(1, PAC_SAMPLES + 1) / PAC_SAMPLES
-        xp = np.concatenate([[0.0], t_sub])
-        f_pac = np.stack([np.interp(t_pac, xp, np.concatenate([[self._f_prev[i]], hist[i]])) for i in range(s)])
-        # y[k] = a (y[k-1] + x[k] - x[k-1])  ->  y = a^(k+1) y0 + sum_i a^(k-i+1) dx_i, as one matrix product
-        dx = np.diff(np.concatenate([self._f_prev[:, None], f_pac], axis=1), axis=1)
-        y = self._hp[:, None] * self._pac_decay[None, :] + dx @ self._pac_kernel.T
+        g, decay_lp, w = self._filter_matrices(n_sub)
+        out = np.empty((s, CHANNELS))
+        # P_ac: the force at 22 sample times in (t - dt, t], linear between substeps, then high-pass (one product)
+        x = np.empty((s, n_sub + 1))
+        x[:, 0] = self._f_prev
+        x[:, 1:] = hist
+        y = out[:, 1:1 + PAC_SAMPLES]
+        np.matmul(x, g, out=y)
+        y += self._hp[:, None] * self._pac_decay
         self._hp = y[:, -1].copy()
         self._f_prev = hist[:, -1].copy()
         # P_dc: the fluid low-pass of the force, run through the substeps (exact first order, zero-order hold)
-        a_sub = np.exp(-dt / (n_sub * p.pdc_time_constant_s))
-        w = (1 - a_sub) * a_sub ** np.arange(n_sub - 1, -1, -1)
-        self._f_lp = self._f_lp * a_sub**n_sub + hist @ w
+        self._f_lp = self._f_lp * decay_lp + hist @ w
         f_mean = hist.mean(axis=1)
         # temperature: heater toward T_eq, contact cools toward the object
         cool = p.contact_cooling_per_s * f_mean / (f_mean + p.contact_half_force_n)
         dtemp = (p.core_temperature_c - self._temp) / p.thermal_time_constant_s - cool * (self._temp - p.object_temperature_c)
         self._temp = self._temp + dt * dtemp
+        r = self._rng
         if noise and p.pdc_drift_counts_per_sqrt_s > 0:
             th = p.pdc_drift_time_constant_s
             self._drift = self._drift * np.exp(-dt / th) + p.pdc_drift_counts_per_sqrt_s * np.sqrt(dt) * \
-                self._rng.standard_normal(s)
+                r.standard_normal(s)
         dtemp_eq = self._temp - p.core_temperature_c
-        pdc = p.pdc_baseline + p.pdc_counts_per_n * self._f_lp + p.pdc_counts_per_deg * dtemp_eq + (
+        out[:, 0] = p.pdc_baseline + p.pdc_counts_per_n * self._f_lp + p.pdc_counts_per_deg * dtemp_eq + (
             self._drift if noise else 0.0)
-        pac = p.pac_baseline + p.pac_counts_per_n * y
-        electrodes = self.electrodes_from_signal(self.electrode_signal(contacts))
-        tdc = p.tdc_baseline + p.tdc_counts_per_deg * dtemp_eq
-        tac = p.tac_baseline + p.tac_counts_per_deg_per_s * dtemp
+        y *= p.pac_counts_per_n
+        y += p.pac_baseline
+        out[:, 1 + PAC_SAMPLES:1 + PAC_SAMPLES + NUM_ELECTRODES] = self.electrodes_from_signal(
+            self.electrode_signal(contacts))
+        out[:, -2] = p.tdc_baseline + p.tdc_counts_per_deg * dtemp_eq
+        out[:, -1] = p.tac_baseline + p.tac_counts_per_deg_per_s * dtemp
         if noise:
-            r = self._rng
-            pdc = pdc + p.pdc_noise_counts * r.standard_normal(s)
-            pac = pac + p.pac_noise_counts * r.standard_normal((s, PAC_SAMPLES))
-            electrodes = electrodes + p.electrode_noise_counts * r.standard_normal((s, NUM_ELECTRODES))
-            tdc = tdc + p.tdc_noise_counts * r.standard_normal(s)
-            tac = tac + p.tac_noise_counts * r.standard_normal(s)
-        out = BioTacReading(pdc=pdc, pac=pac, electrodes=electrodes, tdc=tdc, tac=tac)
+            out += self._noise_std * r.standard_normal((s, CHANNELS))
         if p.quantise:
-            for name in ("pdc", "pac", "electrodes", "tdc", "tac"):
-                setattr(out, name, np.clip(np.round(getattr(out, name)), 0, COUNTS_MAX))
-        return out
+            np.clip(np.round(out, out=out), 0, COUNTS_MAX, out=out)
+        return BioTacReading.from_channels(out)
