@@ -36,6 +36,21 @@ JOINTS = ("J2", "J4", "J6")
 _EFC_OFFSETS = np.arange(3)
 
 
+class _Episode:
+    """The env's per-episode state, in a plain object: EnvBase is an nn.Module, whose attribute assignment costs
+    microseconds that add up at 100 Hz."""
+
+    __slots__ = ("seed", "target", "marker0_yz", "t0", "steps", "last_reading")
+
+    def __init__(self, target: np.ndarray) -> None:
+        self.seed = 0
+        self.target = target
+        self.marker0_yz = np.zeros((3, 2))
+        self.t0 = 0.0
+        self.steps = 0
+        self.last_reading = None
+
+
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
     idx = np.asarray(idx)
     if idx.size and np.all(np.diff(idx) == 1):
@@ -206,13 +221,10 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         self._renderer = OffscreenRenderer(self._model, world.render_width, world.render_height, world.camera)
         self.sensor = BioTacModel(self.biotac_params, n_sensors=len(FINGERS))
         self._seeder = EpisodeSeeder(first_episode)
-        self._episode_seed = 0
         self._substeps = world.substeps
-        self._target = self.home_joints.copy()
-        self._marker0 = np.zeros((3, 3))
-        self._t0 = 0.0
-        self._steps = 0
-        self._last_reading = None
+        self._max_delta = self.max_joint_speed * world.step_s
+        self._episode_steps = int(world.episode_steps)
+        self._ep = _Episode(self.home_joints.copy())
         self._make_specs()
         if seed is not None:
             self.set_seed(seed)
@@ -248,10 +260,18 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         self._geom_finger = geoms
         self._pad_half = float(m.geom_size[name2id(m, G, "pad_top")][2])
         self._closing_sign = np.array([1.0, -1.0])  # finger frame z -> outward pad normal w
+        # finger frame (x, y, z) -> sensor frame (u, v, w) = (y, -c x, c z) per finger (c: the closing sign)
+        self._sensor_axes = np.stack([np.array([[0.0, -c, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, c]])
+                                      for c in self._closing_sign])
+        tips = np.flatnonzero(geoms >= 0)
+        pair_tip = np.isin(m.pair_geom1, tips) | np.isin(m.pair_geom2, tips)
+        self._fingertip_condim1 = bool((m.pair_dim[pair_tip] == 1).any() or (
+            ((m.geom_contype[tips] != 0) | (m.geom_conaffinity[tips] != 0)) & (m.geom_condim[tips] == 1)).any())
         self._touch_adr = np.array([m.sensor_adr[name2id(m, mujoco.mjtObj.mjOBJ_SENSOR, f"touch_{f}")] for f in FINGERS])
         # contiguous ids (the generated model's order) let the substep loop use cheap slices
         self._touch_slice = _as_slice(self._touch_adr)
         self._act_pos_slice = _as_slice(self._act_pos)
+        self._act_vel_slice = _as_slice(self._act_vel)
         n = self.world.substeps
         self._ramp = (np.arange(1, n + 1) / n)[:, None]
         self._markers = np.array([name2id(m, S, f"marker_{i}") for i in range(3)])
@@ -282,43 +302,37 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
     def _contacts(self) -> FingertipContacts:
         """Contacts on the fingertips, in each BioTac's frame (mm, N)."""
         d = self._data
-        n = d.ncon
-        if n == 0:
+        if d.ncon == 0:
             return FingertipContacts()
         con = d.contact
-        fg = self._geom_finger[con.geom[:n]]  # [n, 2] finger of geom1, geom2 (-1: not a fingertip)
-        adr = con.efc_address[:n]
-        keep = ((fg[:, 0] >= 0) | (fg[:, 1] >= 0)) & (adr >= 0)
-        idx = np.flatnonzero(keep)
-        if idx.size == 0:
+        fg = self._geom_finger[con.geom]  # [n, 2] finger of geom1, geom2 (-1: not a fingertip; never both)
+        finger = fg.max(axis=1)
+        adr = con.efc_address
+        idx = ((finger >= 0) & (adr >= 0)).nonzero()[0]
+        k = idx.size
+        if k == 0:
             return FingertipContacts()
-        f2 = fg[idx, 1]
-        on2 = f2 >= 0
-        finger = np.where(on2, f2, fg[idx, 0])
-        sign = np.where(on2, 1.0, -1.0)  # contact normal points from geom1 to geom2
-        adr = adr[idx]
-        rows = adr[:, None] + _EFC_OFFSETS  # normal, tangential 1, tangential 2 (elliptic cones)
-        np.minimum(rows, d.nefc - 1, out=rows)
-        f_c = d.efc_force[rows]  # [K, 3] in the contact frame
-        f_c[con.dim[idx] == 1, 1:] = 0.0
-        frame = con.frame[idx].reshape(-1, 3, 3)  # rows: normal, t1, t2 (world)
-        force_w = ((f_c * sign[:, None])[:, None, :] @ frame)[:, 0]  # [K, 3] on the fingertip, world
-        # finger frames: x, y, z columns of xmat; world -> finger is v @ R; sensor (u, v, w) = (y, -c x, c z - h)
-        body = self._finger_body
-        rot = d.xmat[body].reshape(-1, 3, 3)[finger]  # [K, 3, 3]
-        c = self._closing_sign[finger]
-        rel = ((con.pos[idx] - d.xpos[body][finger])[:, None, :] @ rot)[:, 0]
-        fl = (force_w[:, None, :] @ rot)[:, 0]
-        pos_mm = np.empty((idx.size, 3))
-        pos_mm[:, 0] = rel[:, 1]
-        pos_mm[:, 1] = -c * rel[:, 0]
-        pos_mm[:, 2] = c * rel[:, 2] - self._pad_half
+        finger = finger[idx]
+        rows = adr[idx, None] + _EFC_OFFSETS  # normal, tangential 1, tangential 2 (elliptic cones)
+        if self._fingertip_condim1:  # frictionless contacts have one row: no tangential force
+            np.minimum(rows, d.nefc - 1, out=rows)
+            f_c = d.efc_force[rows]
+            f_c[con.dim[idx] == 1, 1:] = 0.0
+        else:
+            f_c = d.efc_force[rows]  # [K, 3] in the contact frame
+        # the contact normal points from geom1 to geom2: the force on the fingertip is +f for geom2, -f for geom1
+        v = np.empty((k, 2, 3))
+        np.subtract(con.pos[idx], d.xpos[self._finger_body][finger], out=v[:, 0])
+        np.matmul((f_c * ((fg[idx, 1] >= 0) * 2.0 - 1.0)[:, None])[:, None, :], con.frame[idx].reshape(-1, 3, 3),
+                  out=v[:, 1:2])
+        # world -> sensor (u, v, w): v @ R_f @ P_f, R_f = xmat (columns: finger x, y, z), P_f: (y, -c x, c z)
+        to_sensor = d.xmat[self._finger_body].reshape(-1, 3, 3) @ self._sensor_axes  # [2, 3, 3]
+        local = v @ to_sensor[finger]  # [K, 2, 3]: contact point, force
+        pos_mm = local[:, 0]
+        pos_mm[:, 2] -= self._pad_half
         pos_mm *= 1e3
-        tang = np.empty((idx.size, 2))
-        tang[:, 0] = fl[:, 1]
-        tang[:, 1] = -c * fl[:, 0]
         return FingertipContacts(sensor=finger, position_mm=pos_mm, normal_n=np.maximum(f_c[:, 0], 0.0),
-                                 tangential_n=tang)
+                                 tangential_n=local[:, 1, :2])
 
     def page_angle(self) -> float:
         """Angle of the spine -> free-edge line in the binder's frame (rad; 0 flat toward +y, pi flipped)."""
@@ -330,7 +344,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
 
     def binder_marker_yz(self) -> np.ndarray:
         """y–z displacement vector of each binder marker since reset ``[3, 2]`` (m)."""
-        return self._data.site_xpos[self._markers][:, 1:] - self._marker0[:, 1:]
+        return self._data.site_xpos[self._markers, 1:] - self._ep.marker0_yz
 
     def binder_markers(self) -> np.ndarray:
         """y–z displacement of each binder marker since reset ``[3]`` (m)."""
@@ -345,18 +359,18 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
     def _advance(self, action: np.ndarray) -> tuple[np.ndarray, bool, np.ndarray]:
         """Rate-clip ``action`` (checked targets ``[3]``, rad), ramp the joint targets to it over the substeps.
         Returns the targets sent ``[3]``, whether they were clipped, the touch force per substep ``[2, n_sub]`` (N)."""
-        m, d = self._model, self._data
+        m, d, ep = self._model, self._data, self._ep
         step_s = self.world.step_s
-        delta = action - self._target
-        max_delta = self.max_joint_speed * step_s
-        clipped = bool(np.any(np.abs(delta) > max_delta + 1e-12))
+        start = ep.target
+        delta = action - start
+        max_delta = self._max_delta
+        clipped = bool((np.abs(delta) > max_delta + 1e-12).any())
         if clipped:
-            delta = np.clip(delta, -max_delta, max_delta)
-        start = self._target
+            delta = np.minimum(np.maximum(delta, -max_delta), max_delta)
         target = start + delta
         n = self._substeps
         ctrl = d.ctrl
-        ctrl[self._act_vel] = delta / step_s
+        ctrl[self._act_vel_slice] = delta / step_s
         pos = self._act_pos_slice
         ramp = start + delta * self._ramp  # [n, 3] targets along the step
         sensordata = d.sensordata
@@ -367,23 +381,23 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
             ctrl[pos] = ramp[k]
             step(m, d)
             forces[k] = sensordata[touch]
-        ctrl[self._act_vel] = 0.0
-        self._target = target
-        self._steps += 1
+        ctrl[self._act_vel_slice] = 0.0
+        ep.target = target
+        ep.steps += 1
         return target, clipped, forces.T
 
     def _frame(self, forces: np.ndarray | None, applied: np.ndarray, clipped: bool, unstable: bool) -> dict:
-        """One observation as numpy values by key (``forces`` None: read the sensor at reset, already settled)."""
-        d = self._data
+        """One observation as numpy values by key (``forces`` ``[2, n_sub]``: the touch force per substep, N)."""
+        d, ep = self._data, self._ep
         if unstable:  # never hand out garbage: repeat the last valid reading, NaN the ground truth
-            reading = self._last_reading
+            reading = ep.last_reading
             nan3 = np.full(3, math.nan)
             angle, yz, markers, pinch, qpos, qvel = math.nan, np.full((3, 2), math.nan), nan3, nan3, nan3, nan3
         else:
             reading = self.sensor.step(self._contacts(), forces)
-            self._last_reading = reading
+            ep.last_reading = reading
             angle, yz, pinch = self.page_angle(), self.binder_marker_yz(), self.pinch_pose()
-            markers = np.linalg.norm(yz, axis=-1)
+            markers = np.sqrt((yz * yz).sum(axis=1))
             qpos, qvel = d.qpos[self._qadr], d.qvel[self._dadr]
         frame = {
             ("tactile", "pdc"): reading.pdc, ("tactile", "pac"): reading.pac,
@@ -393,15 +407,15 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
             ("state", "binder_markers"): markers, ("state", "binder_marker_yz"): yz,
             ("state", "page_angle"): angle, ("state", "pinch_pos"): pinch,
             ("safety", "applied_action"): applied, ("safety", "clipped"): clipped, ("safety", "unstable"): unstable,
-            ("time", "sim"): d.time - self._t0,
-            ("meta", "episode_seed"): self._episode_seed,
+            ("time", "sim"): d.time - ep.t0,
+            ("meta", "episode_seed"): ep.seed,
         }
         if self.from_pixels:
             frame[("pixels",)] = self.render()
         return frame
 
     def _truncates(self, unstable: bool) -> bool:
-        return unstable or self._steps >= int(self.world.episode_steps)
+        return unstable or self._ep.steps >= self._episode_steps
 
     # ------------------------------------------------------------------ EnvBase
     def _set_seed(self, seed: int | None) -> None:
@@ -412,8 +426,9 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
     def _reset_world(self, tensordict: TensorDictBase | None = None) -> dict:
         """Home pose, page gripped and settled, sensors at their loaded rest; the first frame (numpy)."""
         m, d, w = self._model, self._data, self.world
-        self._episode_seed = self._seeder.next(tensordict)
-        self.sensor.reseed_noise(self._episode_seed)
+        ep = self._ep
+        ep.seed = self._seeder.next(tensordict)
+        self.sensor.reseed_noise(ep.seed)
         mujoco.mj_resetData(m, d)
         d.qpos[self._qadr] = self.home_joints
         d.ctrl[self._act_pos] = self.home_joints
@@ -427,14 +442,14 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         reason = self._monitor.check()
         if reason is not None:
             raise RuntimeError(f"PageFlipEnv: physics unstable while gripping the page at reset ({reason})")
-        self._marker0 = d.site_xpos[self._markers].copy()
-        self._target = self.home_joints.copy()
+        ep.marker0_yz = d.site_xpos[self._markers, 1:].copy()
+        ep.target = self.home_joints.copy()
         force = d.sensordata[self._touch_adr].copy()
         self.sensor.reset(loaded_force_n=force)  # the grip has settled: the fluid is at its loaded pressure
-        self._t0 = d.time
-        self._steps = 0
-        self._last_reading = None
-        return self._frame(np.repeat(force[:, None], self._substeps, 1), self._target, False, False)
+        ep.t0 = d.time
+        ep.steps = 0
+        ep.last_reading = None
+        return self._frame(np.repeat(force[:, None], self._substeps, 1), ep.target, False, False)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         frame = self._reset_world(tensordict)
@@ -447,7 +462,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         reason = self._monitor.check()
         unstable = reason is not None
         if unstable:
-            log.warning("PageFlipEnv: truncating episode at step %d: MuJoCo instability (%s)", self._steps, reason)
+            log.warning("PageFlipEnv: truncating episode at step %d: MuJoCo instability (%s)", self._ep.steps, reason)
         frame = self._frame(forces, target, clipped, unstable)
         return self._as_tensordict(frame, reset=False, truncated=self._truncates(unstable))
 
@@ -497,7 +512,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
             reason = self._monitor.check()
             unstable = reason is not None
             if unstable:
-                log.warning("PageFlipEnv: truncating episode at step %d: MuJoCo instability (%s)", self._steps, reason)
+                log.warning("PageFlipEnv: truncating episode at step %d: MuJoCo instability (%s)", self._ep.steps, reason)
             _write_frame(buffers, t + 1, self._frame(forces, target, clipped, unstable))
             if self._truncates(unstable):
                 steps, truncated = t + 1, True

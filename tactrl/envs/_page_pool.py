@@ -54,14 +54,17 @@ class PageFlipRolloutPool:
         workers: worker processes; ``0`` runs the rollouts in this process (no workers, same results).
         first_episode: the episode index the first rollout gets (episode ``k`` uses the env's seed for episode
             ``k``, as ``PageFlipEnv(seed=s, first_episode=...)`` would).
-        mp_context: ``multiprocessing`` start method for the workers (``"spawn"``: safe with torch's threads).
+        mp_context: ``multiprocessing`` start method for the workers. ``"forkserver"`` (the default where the
+            platform has it): a server process imports tactrl's env stack once and forks every worker from it —
+            safe with torch (the server never runs torch's thread pools) and one import instead of one per
+            worker; ``"spawn"`` elsewhere.
 
     Use as a context manager (or call :meth:`close`); the workers start on first use and stay up between
     calls, so a search pays their start-up (imports, model compile: a few seconds) once.
     """
 
     def __init__(self, env_kwargs: Mapping[str, Any] | None = None, workers: int = 2, first_episode: int = 0,
-                 mp_context: str = "spawn") -> None:
+                 mp_context: str | None = None) -> None:
         kwargs = dict(env_kwargs or {})
         target = kwargs.pop("_target_", None)
         if target is not None and not str(target).endswith("PageFlipEnv"):
@@ -76,6 +79,8 @@ class PageFlipRolloutPool:
         self.env_kwargs = kwargs
         self.workers = int(workers)
         self.episode = int(first_episode)
+        if mp_context is None:
+            mp_context = "forkserver" if "forkserver" in multiprocessing.get_all_start_methods() else "spawn"
         self._mp_context = mp_context
         self._executor: ProcessPoolExecutor | None = None
         self._local = None
@@ -114,8 +119,10 @@ class PageFlipRolloutPool:
             return [self._call(i, _rollout, self._local, t, s, given)
                     for i, (t, s) in enumerate(zip(trajectories, seeds))]
         if self._executor is None:
-            self._executor = ProcessPoolExecutor(max_workers=self.workers,
-                                                 mp_context=multiprocessing.get_context(self._mp_context),
+            ctx = multiprocessing.get_context(self._mp_context)
+            if self._mp_context == "forkserver":
+                ctx.set_forkserver_preload(["tactrl.envs._page_flip"])  # used when the server first starts
+            self._executor = ProcessPoolExecutor(max_workers=self.workers, mp_context=ctx,
                                                  initializer=_init_worker, initargs=(self.env_kwargs,))
         futures = [self._executor.submit(_run, t, s, given) for t, s in zip(trajectories, seeds)]
         return [self._call(i, f.result) for i, f in enumerate(futures)]

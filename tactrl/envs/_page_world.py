@@ -4,9 +4,19 @@ World frame: z up; the page flips in the y–z plane about the binder's spine, a
 (y, z) = (0, spine height). The page starts flat toward +y; the robot (J2, J4, J6 of a JACO-class arm,
 all axes along +x) stands on the +y side. Units: m, kg, s, N, rad.
 
-The page is ``n_strips`` rigid strips joined by hinges of stiffness k = (E t^3 / 12) * L_x / w_strip
-(plate bending stiffness per unit length times the strip's length along the spine, over its width):
-80 g/m^2 paper with E ~ 4 GPa and t = 0.1 mm gives k ~ 0.004 N m/rad (issue 3's measured prototype).
+What the robot grips and flips is a stack of ``sheets`` sheets (§2.5.2: "grips a pre-set stack of 20 pages"),
+modelled as ``n_strips`` rigid strips joined by hinges. From the sheet's grammage rho_A (g/m^2), modulus E,
+thickness t and the count n:
+
+    m_stack = n rho_A W L_x                                   stack mass (kg)
+    k       = n (E t^3 / 12) L_x / w_strip                    hinge stiffness (N m/rad)
+    c       = n c_sheet                                       hinge damping (N m s/rad)
+    t_stack = n t                                             stack thickness (m)
+
+Loose sheets slide on each other as the stack bends, so the stack bends as n sheets side by side (n E t^3/12
+per unit width), not as one board n t thick (n^3 times stiffer); each sheet carries its own share of mass and
+internal damping. 80 g/m^2 paper, E ~ 4 GPa, t = 0.1 mm: one sheet k ~ 0.004 N m/rad (issue 3's measured
+prototype), the 20-sheet stack 0.086 / 0.066 N m/rad (small / large), 96 / 124 g, 2 mm thick.
 ``tactrl/assets/page_flip/*.xml`` are this module's output for the two page sizes;
 ``python -m tactrl.envs._page_world`` rewrites them.
 """
@@ -29,15 +39,21 @@ class PageWorldParams:
     model_path: str = ""  # a scene file to load instead of generating one from these parameters
     page: str = "small"  # "small" (8.5 in) | "large" (11 in)
     page_length_m: float = 0.2794  # along the spine (11 in for both sizes)
+    sheets: int = 20  # §2.5.2: the robot "grips a pre-set stack of 20 pages" and flips it (1: a single sheet)
     n_strips: int = 10
-    paper_gsm: float = 80.0  # areal density, g/m^2
-    paper_modulus_pa: float = 4.0e9
-    paper_thickness_m: float = 1.0e-4
-    hinge_damping_nms_per_rad: float = 2.0e-5
-    spine_damping_nms_per_rad: float = 2.0e-5  # ring binder: free rotation at the spine, lightly damped
-    strip_collision_thickness_m: float = 0.002
+    paper_gsm: float = 80.0  # one sheet's areal density, g/m^2
+    paper_modulus_pa: float = 4.0e9  # one sheet's Young's modulus
+    paper_thickness_m: float = 1.0e-4  # one sheet's thickness
+    sheet_hinge_damping_nms_per_rad: float = 2.0e-5  # one sheet's bending damping per hinge (x sheets)
+    # ring binder: the stack turns on the rings with friction. 5e-3 (~5 % of the stack's gravity torque about the
+    # spine at 1 rad/s) is measured: at a lone sheet's 2e-5 the 20-sheet stack flops past the vertical in a
+    # semi-circular flip (P_dc jumps 17–27 counts against warping's 46–70), at 3e-3–1e-2 it turns smoothly (8–9)
+    spine_damping_nms_per_rad: float = 5.0e-3
+    strip_collision_thickness_m: float = 0.002  # = the 20-sheet stack's thickness (sheets * paper_thickness_m)
     paper_friction: float = 0.4
-    binder_mass_kg: float = 0.5  # a binder holding a notebook; 0.25 kg let a semi-circular flip push it ~6 mm
+    # a binder holding the rest of the notebook. At 0.5 kg (the single-sheet world's) a warping flip of the
+    # stack slides the binder 30–90 mm before the stack buckles; at 1.5 kg it stays put but for the yank
+    binder_mass_kg: float = 1.5
     binder_thickness_m: float = 0.016
     overhang_m: float = 0.03  # page free edge beyond the binder board: room for the bottom finger
     support_friction: float = 0.3  # binder board on the support
@@ -45,14 +61,21 @@ class PageWorldParams:
     grasp_inset_m: float = 0.010  # pinch point from the page's free edge
     finger_clearance_m: float = 0.004  # pad face to page mid-plane with the fingers open
     pinch_depth_m: float = 0.005  # finger target past contact (force ~ kp * depth)
-    finger_kp_n_per_m: float = 300.0
+    # 5 N per finger: a stack is gripped firmer than a sheet. The flat pads hold the stack's bending moment up to
+    # ~N x 6 mm; at 3 N the stack tips inside the pinch as its moment reverses passing the vertical (semi-circular
+    # electrode jumps ~150 counts on the large page), and at the single-sheet world's 1.5 N a yank pulls the
+    # stack out of the pinch instead of dragging the 1.5 kg binder
+    finger_kp_n_per_m: float = 1000.0
     finger_damping_ns_per_m: float = 2.0
     arm_kp_nm_per_rad: list[float] = field(default_factory=lambda: [3000.0, 2000.0, 1000.0])
     arm_kv_nms_per_rad: list[float] = field(default_factory=lambda: [60.0, 40.0, 20.0])
     link_lengths_m: list[float] = field(default_factory=lambda: list(JACO_LINKS_M))
     shoulder_from_spine_m: list[float] = field(default_factory=lambda: [0.175, -0.14])
     limits_deg: list[list[float]] = field(default_factory=lambda: [list(r) for r in JACO_LIMITS_DEG])
-    timestep_s: float = 0.0005
+    # 0.625 ms (16 substeps per 10 ms step), measured against 0.5 ms over 15 rollouts per family and page: the
+    # same binder displacement (0.2 mm) and final page angles, tactile maxima within 20 %, every contrast and the
+    # pinch kept, at 0.8x the physics; at 1 ms the semi-circle's lift-off electrode jump triples (29 -> 84)
+    timestep_s: float = 0.000625
     control_hz: float = 100.0  # the BioTac's rate (§2.4.3)
     episode_steps: int = 600  # 6 s: a 4 s flip (issue 3 prototype), then holding
     settle_s: float = 0.3  # fingers close on the page at reset
@@ -69,11 +92,11 @@ class PageWorldParams:
                      "control_hz", "support_height_m"):
             if not float(getattr(self, name)) > 0:
                 raise ValueError(f"PageWorldParams.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("hinge_damping_nms_per_rad", "spine_damping_nms_per_rad", "paper_friction", "support_friction",
+        for name in ("sheet_hinge_damping_nms_per_rad", "spine_damping_nms_per_rad", "paper_friction", "support_friction",
                      "finger_damping_ns_per_m", "settle_s"):
             if not float(getattr(self, name)) >= 0:
                 raise ValueError(f"PageWorldParams.{name} must be >= 0, got {getattr(self, name)!r}")
-        for name in ("n_strips", "episode_steps", "render_width", "render_height"):
+        for name in ("sheets", "n_strips", "episode_steps", "render_width", "render_height"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"PageWorldParams.{name} must be >= 1, got {getattr(self, name)!r}")
         if int(self.n_strips) < 2:
@@ -104,13 +127,37 @@ class PageWorldParams:
         return self.page_width_m / int(self.n_strips)
 
     @property
-    def page_mass_kg(self) -> float:
+    def sheet_mass_kg(self) -> float:
         return self.paper_gsm * 1e-3 * self.page_width_m * self.page_length_m
 
     @property
+    def stack_mass_kg(self) -> float:
+        """m_stack = n rho_A W L_x: what the robot flips."""
+        return int(self.sheets) * self.sheet_mass_kg
+
+    @property
+    def stack_thickness_m(self) -> float:
+        return int(self.sheets) * self.paper_thickness_m
+
+    @property
+    def sheet_bending_stiffness_nm(self) -> float:
+        """One sheet's plate bending stiffness E t^3 / 12 (N m, per unit width)."""
+        return self.paper_modulus_pa * self.paper_thickness_m**3 / 12
+
+    @property
+    def stack_bending_stiffness_nm(self) -> float:
+        """The stack's: n E t^3 / 12 (loose sheets bend side by side) (N m, per unit width)."""
+        return int(self.sheets) * self.sheet_bending_stiffness_nm
+
+    @property
     def hinge_stiffness_nm_per_rad(self) -> float:
-        """k = (E t^3 / 12) L_x / w_strip."""
-        return self.paper_modulus_pa * self.paper_thickness_m**3 / 12 * self.page_length_m / self.strip_width_m
+        """k = n (E t^3 / 12) L_x / w_strip."""
+        return self.stack_bending_stiffness_nm * self.page_length_m / self.strip_width_m
+
+    @property
+    def hinge_damping_nms_per_rad(self) -> float:
+        """c = n c_sheet."""
+        return int(self.sheets) * self.sheet_hinge_damping_nms_per_rad
 
     @property
     def spine_yz_m(self) -> tuple[float, float]:
@@ -153,7 +200,7 @@ def page_flip_mjcf(p: PageWorldParams) -> str:
     hb = p.binder_thickness_m / 2
     zs = p.support_height_m
     board = W - p.overhang_m  # binder board half-width in y (spine in the middle, an open notebook)
-    strip_mass = p.page_mass_kg / n
+    strip_mass = p.stack_mass_kg / n
     k = p.hinge_stiffness_nm_per_rad
     arm = p.arm
     l1, l2, l3 = arm.lengths
@@ -168,7 +215,9 @@ def page_flip_mjcf(p: PageWorldParams) -> str:
     a = out.append
     a("<!--")
     a("  Page-flipping world of dissertation §2.4.3 / §2.5.1, generated by tactrl.envs._page_world.page_flip_mjcf")
-    a(f"  for the {p.page} page ({W * 1000:.1f} mm flip width). See README.md beside this file. Units: m, kg, s, N, rad.")
+    a(f"  for the {p.page} page ({W * 1000:.1f} mm flip width), a stack of {int(p.sheets)} sheet(s) of {_f(p.paper_gsm)} g/m^2:")
+    a(f"  {p.stack_mass_kg * 1000:.1f} g, hinges {p.hinge_stiffness_nm_per_rad:.4g} N m/rad. See README.md beside this file.")
+    a("  Units: m, kg, s, N, rad.")
     a("-->")
     a('<mujoco model="tactrl_page_flip">')
     a('  <compiler angle="radian" autolimits="true"/>')

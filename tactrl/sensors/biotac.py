@@ -176,6 +176,8 @@ class BioTacModel:
         self.electrodes_mm = ELECTRODES_MM.copy()
         self._electrode_sq = (self.electrodes_mm**2).sum(axis=1)  # [19]
         self._sensor_ids = np.arange(self.n_sensors)[:, None]
+        self._electrodes_t2 = 2.0 * self.electrodes_mm.T  # [3, 19]
+        self._electrodes_u = self.electrodes_mm[None, :, 0]  # [1, 19]
         p = self.params
         rc = 1.0 / (2 * np.pi * p.pac_cutoff_hz)
         a = rc / (rc + p.step_s / PAC_SAMPLES)
@@ -184,7 +186,10 @@ class BioTacModel:
         self._pac_decay = a ** (k + 1)  # [22]
         self._pac_kernel = np.tril(a ** (k[:, None] - k[None, :] + 1.0))  # [22, 22]
         self._spread = (np.arange(int(p.patch_samples)) + 0.5) / int(p.patch_samples)  # ray fractions (0, 1)
+        self._spread_col = self._spread[None, :, None]
         self._filters: dict[int, tuple[np.ndarray, float, np.ndarray]] = {}
+        self._drift_decay = float(np.exp(-p.step_s / p.pdc_drift_time_constant_s))  # Ornstein-Uhlenbeck, exact
+        self._drift_gain = p.pdc_drift_counts_per_sqrt_s * float(np.sqrt(p.step_s))
         # per-channel noise std of the [S, 44] channel block (P_dc, P_ac x 22, E x 19, T_dc, T_ac)
         self._noise_std = np.concatenate([[p.pdc_noise_counts], np.full(PAC_SAMPLES, p.pac_noise_counts),
                                           np.full(NUM_ELECTRODES, p.electrode_noise_counts),
@@ -242,19 +247,30 @@ class BioTacModel:
             return np.zeros((self.n_sensors, NUM_ELECTRODES))
         # the skin carries each vertex's load along the ray from the patch's centre of pressure to it
         sensor, pos, fn = contacts.sensor, contacts.position_mm, contacts.normal_n
-        onehot = (sensor[None, :] == self._sensor_ids).astype(np.float64)  # [S, K]
-        total = onehot @ fn
-        cop = (onehot @ (fn[:, None] * pos)) / np.maximum(total, 1e-12)[:, None]
+        onehot = (sensor == self._sensor_ids).astype(np.float64)  # [S, K]
+        fpos = np.empty((len(fn), 4))
+        fpos[:, 0] = fn
+        np.multiply(fn[:, None], pos, out=fpos[:, 1:])
+        sums = onehot @ fpos  # [S, 4]: total force, moment
+        cop = sums[:, 1:] / np.maximum(sums[:, :1], 1e-12)
         c = cop[sensor]  # [K, 3]
-        pts = (c[:, None, :] + self._spread[None, :, None] * (pos - c)[:, None, :]).reshape(-1, 3)  # [K*R, 3]
-        # |x_j - x|^2 = |x_j|^2 - 2 x_j.x + |x|^2, for all electrodes j at once
-        d2 = (pts * pts).sum(axis=1)[:, None] + self._electrode_sq - 2.0 * (pts @ self.electrodes_mm.T)
-        k = np.exp(d2 * (-0.5 / p.electrode_kernel_mm**2)).reshape(len(fn), -1, NUM_ELECTRODES).mean(axis=1)
+        pts = (c[:, None, :] + self._spread_col * (pos - c)[:, None, :]).reshape(-1, 3)  # [K*R, 3]
+        # -|x_j - x|^2 / (2 sigma^2) = (2 x_j.x - |x_j|^2 - |x|^2) / (2 sigma^2), for all electrodes j at once
+        d2 = pts @ self._electrodes_t2
+        d2 -= (pts * pts).sum(axis=1)[:, None]
+        d2 -= self._electrode_sq
+        d2 *= 0.5 / p.electrode_kernel_mm**2
+        np.exp(d2, out=d2)
+        k = d2.reshape(len(fn), -1, NUM_ELECTRODES).sum(axis=1)
+        k *= 1.0 / len(self._spread)  # the mean over the patch samples
         weight = fn[:, None]
         if p.electrode_shear_gain > 0:
-            du = (self.electrodes_mm[None, :, 0] - c[:, :1]) / p.electrode_kernel_mm  # [K, 19]
-            weight = weight + p.electrode_shear_gain * contacts.tangential_n[:, :1] * du
-        return onehot @ (weight * k)
+            du = self._electrodes_u - c[:, :1]  # [K, 19]
+            du *= p.electrode_shear_gain / p.electrode_kernel_mm
+            du *= contacts.tangential_n[:, :1]
+            weight = du + weight
+        k *= weight
+        return onehot @ k
 
     def electrodes_from_signal(self, signal: np.ndarray) -> np.ndarray:
         p = self.params
@@ -285,11 +301,13 @@ class BioTacModel:
         if force_history_n is None:
             hist = contacts.total_normal(s)[:, None]
         else:
-            hist = np.asarray(force_history_n, dtype=np.float64)
+            hist = force_history_n
+            if type(hist) is not np.ndarray or hist.dtype != np.float64:
+                hist = np.asarray(hist, dtype=np.float64)
             if hist.ndim != 2 or hist.shape[0] != s:
                 raise ValueError(f"force_history_n must have {s} rows (one per sensor), got shape {list(hist.shape)}")
         n_sub = hist.shape[1]
-        g, decay_lp, w = self._filter_matrices(n_sub)
+        g, decay_lp, w = self._filters.get(n_sub) or self._filter_matrices(n_sub)
         out = np.empty((s, CHANNELS))
         # P_ac: the force at 22 sample times in (t - dt, t], linear between substeps, then high-pass (one product)
         x = np.empty((s, n_sub + 1))
@@ -297,32 +315,37 @@ class BioTacModel:
         x[:, 1:] = hist
         y = out[:, 1:1 + PAC_SAMPLES]
         np.matmul(x, g, out=y)
-        y += self._hp[:, None] * self._pac_decay
+        y += np.multiply.outer(self._hp, self._pac_decay)
         self._hp = y[:, -1].copy()
         self._f_prev = hist[:, -1].copy()
         # P_dc: the fluid low-pass of the force, run through the substeps (exact first order, zero-order hold)
         self._f_lp = self._f_lp * decay_lp + hist @ w
-        f_mean = hist.mean(axis=1)
+        f_mean = hist.sum(axis=1) / n_sub
         # temperature: heater toward T_eq, contact cools toward the object
         cool = p.contact_cooling_per_s * f_mean / (f_mean + p.contact_half_force_n)
-        dtemp = (p.core_temperature_c - self._temp) / p.thermal_time_constant_s - cool * (self._temp - p.object_temperature_c)
-        self._temp = self._temp + dt * dtemp
+        temp = self._temp
+        dtemp = (p.core_temperature_c - temp) / p.thermal_time_constant_s - cool * (temp - p.object_temperature_c)
+        self._temp = temp = temp + dt * dtemp
         r = self._rng
         if noise and p.pdc_drift_counts_per_sqrt_s > 0:
-            th = p.pdc_drift_time_constant_s
-            self._drift = self._drift * np.exp(-dt / th) + p.pdc_drift_counts_per_sqrt_s * np.sqrt(dt) * \
-                r.standard_normal(s)
-        dtemp_eq = self._temp - p.core_temperature_c
-        out[:, 0] = p.pdc_baseline + p.pdc_counts_per_n * self._f_lp + p.pdc_counts_per_deg * dtemp_eq + (
-            self._drift if noise else 0.0)
+            self._drift = self._drift * self._drift_decay + self._drift_gain * r.standard_normal(s)
+        dtemp_eq = temp - p.core_temperature_c
+        pdc = p.pdc_counts_per_n * self._f_lp
+        pdc += p.pdc_baseline
+        pdc += p.pdc_counts_per_deg * dtemp_eq
+        if noise:
+            pdc += self._drift
+        out[:, 0] = pdc
         y *= p.pac_counts_per_n
         y += p.pac_baseline
         out[:, 1 + PAC_SAMPLES:1 + PAC_SAMPLES + NUM_ELECTRODES] = self.electrodes_from_signal(
             self.electrode_signal(contacts))
-        out[:, -2] = p.tdc_baseline + p.tdc_counts_per_deg * dtemp_eq
-        out[:, -1] = p.tac_baseline + p.tac_counts_per_deg_per_s * dtemp
+        out[:, -2] = p.tdc_counts_per_deg * dtemp_eq + p.tdc_baseline
+        out[:, -1] = p.tac_counts_per_deg_per_s * dtemp + p.tac_baseline
         if noise:
             out += self._noise_std * r.standard_normal((s, CHANNELS))
         if p.quantise:
-            np.clip(np.round(out, out=out), 0, COUNTS_MAX, out=out)
+            np.rint(out, out=out)
+            np.maximum(out, 0.0, out=out)
+            np.minimum(out, COUNTS_MAX, out=out)
         return BioTacReading.from_channels(out)

@@ -96,7 +96,7 @@ def test_when_physics_blows_up_mid_rollout_expect_the_same_truncation_on_both_pa
 
         def advance_then_break(action):
             out = advance(action)
-            if env._steps == step:
+            if env._ep.steps == step:
                 env.mj_data.qvel[0] = float("inf")
             return out
 

@@ -114,17 +114,18 @@ def _family_means(page: str, n: int, seed: int) -> dict[str, dict[str, float]]:
 
 def _check_families_are_felt(means: dict[str, dict[str, float]]) -> None:
     semi, warp, aggr = means["semi_circular"], means["warping"], means["aggressive"]
-    # Margins. Measured with recipes/flip_demos.py (seed 0, 15 rollouts per family, mean +- std): small page
-    # semi P_dc jump 5.3 +- 0.7 counts (the noise floor: 1-count noise gives ~4.7 as the max |difference| over
-    # ~1000 samples), warping late in the move 16.0 +- 7.9; large 9.8 +- 3.3 vs 26.5 +- 17.9. Tuft electrodes:
-    # semi 25 +- 21 / 34 +- 19, warping late 92 +- 55 / 117 +- 42. So ~3x; 1.5x (P_dc) and 2x (electrodes) stay
-    # below warping's mean minus two standard errors of a 10-rollout mean on both pages.
-    assert warp["max_dpdc_late"] > 1.5 * semi["max_dpdc"]
-    assert warp["max_delectrode_late"] > 2.0 * semi["max_delectrode"]
-    # The yank drags the binder 45.9 +- 2.7 / 44.2 +- 2.6 mm against 0.9 +- 0.2 / 3.3 +- 1.0 mm for a semi-circle:
-    # 5x and 15 mm are far inside that.
+    # Margins. Measured with recipes/flip_demos.py on the 20-sheet stack (seed 0, 15 rollouts per family, mean +- std,
+    # small / large page): semi-circular largest P_dc jump 8.3 +- 2.4 / 8.6 +- 1.6 counts, warping late in the
+    # move 47.9 +- 15.5 / 41.3 +- 20.8; tuft electrodes semi 39.5 +- 8.3 / 31.8 +- 6.3, warping late 273 +- 96 /
+    # 275 +- 54. Taking warping's mean minus and the semi-circle's mean plus two standard errors of a 10-rollout
+    # mean leaves 3.9x / 2.9x (P_dc) and 4.7x / 6.7x (electrodes): 2x and 3x sit below both.
+    assert warp["max_dpdc_late"] > 2.0 * semi["max_dpdc"]
+    assert warp["max_delectrode_late"] > 3.0 * semi["max_delectrode"]
+    # D_markers (path length summed over the 3 markers): the yank drags the binder 268 +- 20 / 263 +- 23 mm against
+    # 17.5 +- 7.1 / 18.4 +- 5.0 mm for a semi-circle (11.6x at two standard errors); 5x and 150 mm (the smallest of
+    # 30 aggressive rollouts: 225 mm) are inside that.
     assert aggr["binder_displacement_mm"] > 5.0 * semi["binder_displacement_mm"]
-    assert aggr["binder_displacement_mm"] > 15.0
+    assert aggr["binder_displacement_mm"] > 150.0
 
 
 def test_families_are_felt_small_page_three_rollouts():
@@ -137,6 +138,29 @@ def test_families_are_felt_over_ten_rollouts(page):
     _check_families_are_felt(_family_means(page, 10, seed=1))
 
 
+@pytest.mark.parametrize("page", ["small", "large"])
+def test_the_gripped_stack_has_the_mass_and_stiffness_of_its_sheets(page):
+    """§2.5.2's stack of 20 sheets by default: m = n rho_A W L, k = n (E t^3 / 12) L / w (loose sheets side by side),
+    against the numbers by hand and against what MuJoCo compiled."""
+    W = {"small": 8.5 * 0.0254, "large": 11 * 0.0254}[page]
+    L = 11 * 0.0254
+    one = PageWorldParams(page=page, sheets=1)
+    stack = PageWorldParams(page=page)
+    assert stack.sheets == 20
+    assert one.stack_mass_kg == pytest.approx(80e-3 * W * L, rel=1e-12)  # 80 g/m^2 sheet: 4.8 g / 6.2 g
+    assert stack.stack_mass_kg == pytest.approx(20 * 80e-3 * W * L, rel=1e-12)
+    assert stack.stack_thickness_m == pytest.approx(20 * 1e-4)
+    k_one = 4e9 * (1e-4) ** 3 / 12 * L / (W / 10)
+    assert one.hinge_stiffness_nm_per_rad == pytest.approx(k_one, rel=1e-12)
+    assert stack.hinge_stiffness_nm_per_rad == pytest.approx(20 * k_one, rel=1e-12)
+    assert stack.hinge_damping_nms_per_rad == pytest.approx(20 * 2e-5)
+    m = PageFlipEnv(world=stack, seed=0).mj_model
+    strips = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, f"strip_{i}") for i in range(stack.n_strips)]
+    assert float(m.body_mass[strips].sum()) == pytest.approx(stack.stack_mass_kg, rel=1e-5)
+    hinge = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, "page_1")
+    assert float(m.jnt_stiffness[hinge]) == pytest.approx(stack.hinge_stiffness_nm_per_rad, rel=1e-5)
+
+
 def test_packaged_assets_match_the_generator():
     for name, text in asset_files().items():
         assert (ASSET_DIR / name).read_text() == text, f"{name} is stale: python -m tactrl.envs._page_world"
@@ -146,7 +170,7 @@ def test_packaged_assets_match_the_generator():
 def test_every_scene_steps_one_second_under_random_targets_without_warnings(page):
     scene = default_page_scene(page)
     model = load_model(scene)  # the packaged file, as a user would load it
-    assert model.opt.timestep == pytest.approx(0.0005)
+    assert model.opt.timestep == pytest.approx(PageWorldParams().timestep_s)
     env = PageFlipEnv(world=PageWorldParams(page=page, model_path=str(scene)), seed=0)
     env.reset()
     rng = np.random.default_rng(0)
@@ -212,7 +236,8 @@ def test_when_physics_blows_up_expect_truncation_with_a_flag(small, caplog):
 
 
 @pytest.mark.parametrize("field,value", [("binder_mass_kg", -1.0), ("n_strips", 1), ("timestep_s", 0.0),
-                                         ("page", "medium"), ("grasp_inset_m", 0.05)])
+                                         ("page", "medium"), ("grasp_inset_m", 0.05), ("sheets", 0),
+                                         ("sheet_hinge_damping_nms_per_rad", -1e-5)])
 def test_when_world_parameter_is_invalid_expect_error_naming_the_field(field, value):
     with pytest.raises(ValueError, match=field):
         PageFlipEnv(world={field: value})

@@ -120,3 +120,57 @@ def test_when_force_history_has_the_wrong_rows_expect_value_error():
     model = BioTacModel(n_sensors=2)
     with pytest.raises(ValueError, match="force_history_n"):
         model.step(FingertipContacts(), np.zeros((3, 20)))
+
+
+def test_pac_and_pdc_filters_equal_the_sample_by_sample_recursions():
+    """The precomputed filter matrices against an independent reference: np.interp to the 2200 Hz sample times,
+    then y[k] = a (y[k-1] + x[k] - x[k-1]) one sample at a time (P_ac), and the exact first-order low-pass
+    F_lp <- F + (F_lp - F) exp(-h / tau) run substep by substep (P_dc)."""
+    p = BioTacParams(quantise=False)
+    model = BioTacModel(p, n_sensors=2, seed=0)
+    model.reset(loaded_force_n=np.array([1.0, 2.0]))
+    rng = np.random.default_rng(3)
+    n_sub = 20
+    rc = 1.0 / (2 * np.pi * p.pac_cutoff_hz)
+    a = rc / (rc + p.step_s / 22)
+    y, f_prev = np.zeros(2), np.array([1.0, 2.0])
+    f_lp = f_prev.copy()
+    decay = np.exp(-p.step_s / n_sub / p.pdc_time_constant_s)
+    for _ in range(15):
+        hist = np.abs(f_prev[:, None] + rng.normal(0, 0.3, size=(2, n_sub)).cumsum(axis=1))
+        r = model.step(FingertipContacts(), hist, noise=False)
+        t_sub = np.arange(n_sub + 1) / n_sub
+        for s in range(2):
+            x = np.interp(np.arange(1, 23) / 22, t_sub, np.concatenate([[f_prev[s]], hist[s]]))
+            prev, ys = f_prev[s], []
+            for xk in x:
+                y[s] = a * (y[s] + xk - prev)
+                prev = xk
+                ys.append(y[s])
+            np.testing.assert_allclose(r.pac[s], p.pac_baseline + p.pac_counts_per_n * np.array(ys), rtol=0, atol=1e-9)
+            for fk in hist[s]:
+                f_lp[s] = fk + (f_lp[s] - fk) * decay
+        f_prev = hist[:, -1].copy()
+        dtemp = model._temp - p.core_temperature_c
+        np.testing.assert_allclose(r.pdc, p.pdc_baseline + p.pdc_counts_per_n * f_lp + p.pdc_counts_per_deg * dtemp,
+                                   rtol=0, atol=1e-9)
+
+
+def test_electrode_signal_equals_the_per_contact_kernel_sum():
+    """s_j against a direct double loop over contacts and patch samples (module docstring)."""
+    p = BioTacParams()
+    model = BioTacModel(p, n_sensors=2, seed=0)
+    rng = np.random.default_rng(1)
+    c = FingertipContacts(sensor=np.array([0, 0, 1, 1, 1]), position_mm=rng.normal(0, 3, size=(5, 3)),
+                          normal_n=rng.uniform(0.1, 2, size=5), tangential_n=rng.normal(0, 0.5, size=(5, 2)))
+    want = np.zeros((2, 19))
+    for s in range(2):
+        rows = np.flatnonzero(c.sensor == s)
+        cop = (c.normal_n[rows, None] * c.position_mm[rows]).sum(0) / c.normal_n[rows].sum()
+        for i in rows:
+            for j in range(19):
+                k = np.mean([np.exp(-np.sum((model.electrodes_mm[j] - (cop + f * (c.position_mm[i] - cop))) ** 2)
+                                    / (2 * p.electrode_kernel_mm**2)) for f in (np.arange(4) + 0.5) / 4])
+                du = (model.electrodes_mm[j, 0] - cop[0]) / p.electrode_kernel_mm
+                want[s, j] += c.normal_n[i] * k + p.electrode_shear_gain * c.tangential_n[i, 0] * du * k
+    np.testing.assert_allclose(model.electrode_signal(c), want, rtol=1e-10, atol=1e-12)
