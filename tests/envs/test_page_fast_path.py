@@ -145,3 +145,22 @@ def test_pool_gives_what_one_serial_env_gives_whatever_worker_ran_it(aggressive_
     assert torch.equal(replay[0]["next", "tactile", "electrodes"], want[1]["next", "tactile", "electrodes"])
     with PageFlipRolloutPool({"seed": 9}, workers=0) as local:  # in-process: the same episodes
         assert_identical(local.rollout_targets(trajectories[:1])[0], want[0])
+
+
+@pytest.mark.slow
+def test_page_benchmark_runs_and_prints_json_lines():
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[2]
+    proc = subprocess.run([sys.executable, str(root / "tools" / "bench" / "page_sim.py"), "--episodes", "1",
+                           "--repeats", "1", "--parallel", "2", "--skip-collector", "--family", "semi_circular"],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    rows = [json.loads(line) for line in proc.stdout.splitlines() if line.startswith("{")]
+    names = {r["measurement"] for r in rows}
+    assert {"mujoco_bare_resting", "mujoco_biotac", "env_step", "fast_path", "rollouts_serial",
+            "rollouts_parallel"} <= names
+    assert all(r["value"] > 0 for r in rows)

@@ -255,3 +255,42 @@ def test_when_a_custom_model_uses_pyramidal_cones_expect_error_naming_the_option
     (tmp_path / "scene.xml").write_text(page_flip_scene("page_flip.xml"))
     with pytest.raises(ValueError, match="elliptic"):
         PageFlipEnv(world={"model_path": str(tmp_path / "scene.xml")})
+
+
+def test_fingertip_contacts_equal_an_explicit_projection_on_the_sensor_axes():
+    """The BioTac frame transform (one matrix product per contact) against the geometry written out: project the
+    contact point (from the pad face centre) and the force on the fingertip onto u = finger y, w = c * finger z
+    (c: the closing sign, so w points out of the pad), v = w x u; mj_contactForce gives the force in the contact
+    frame, applied +f to geom2 and -f to geom1."""
+    env = PageFlipEnv(seed=0)
+    env.reset()
+    m, d = env.mj_model, env.mj_data
+    pad_half = 0.0015
+    demo = make_demonstrations("aggressive", 1, env.geometry, env.arm, seed=0)[0]
+    checked = 0
+    for q in demo.joints[1:60]:  # the yank: contacts shift, tilt and slip on both pads
+        env._advance(q)
+        got = env._contacts()
+        rows = []
+        for i in range(d.ncon):
+            con = d.contact[i]
+            f1, f2 = env._geom_finger[con.geom[0]], env._geom_finger[con.geom[1]]
+            if max(f1, f2) < 0 or con.efc_address < 0:
+                continue
+            finger, sign = (f2, 1.0) if f2 >= 0 else (f1, -1.0)
+            f6 = np.zeros(6)
+            mujoco.mj_contactForce(m, d, i, f6)
+            force = sign * con.frame.reshape(3, 3).T @ f6[:3]
+            body = env._finger_body[finger]
+            rot = d.xmat[body].reshape(3, 3)
+            u, w = rot[:, 1], rot[:, 2] * env._closing_sign[finger]
+            v = np.cross(w, u)
+            rel = con.pos - (d.xpos[body] + pad_half * w)
+            rows.append((finger, 1e3 * np.array([rel @ u, rel @ v, rel @ w]), f6[0], np.array([force @ u, force @ v])))
+        assert len(rows) == got.sensor.size
+        for k, (finger, pos, fn, tang) in enumerate(rows):
+            assert got.sensor[k] == finger
+            np.testing.assert_allclose(got.position_mm[k], pos, atol=1e-9)
+            np.testing.assert_allclose([got.normal_n[k], *got.tangential_n[k]], [max(fn, 0.0), *tang], atol=1e-9)
+            checked += 1
+    assert checked > 100
