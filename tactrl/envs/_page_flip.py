@@ -305,8 +305,9 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         if d.ncon == 0:
             return FingertipContacts()
         con = d.contact
-        fg = self._geom_finger[con.geom]  # [n, 2] finger of geom1, geom2 (-1: not a fingertip; never both)
-        finger = fg.max(axis=1)
+        fg = self._geom_finger[con.geom]  # [n, 2] finger of geom1, geom2 (-1: not a fingertip)
+        on2 = fg[:, 1] >= 0  # the force on geom2's fingertip is +f, on geom1's -f
+        finger = np.where(on2, fg[:, 1], fg[:, 0])
         adr = con.efc_address
         idx = ((finger >= 0) & (adr >= 0)).nonzero()[0]
         k = idx.size
@@ -323,7 +324,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         # the contact normal points from geom1 to geom2: the force on the fingertip is +f for geom2, -f for geom1
         v = np.empty((k, 2, 3))
         np.subtract(con.pos[idx], d.xpos[self._finger_body][finger], out=v[:, 0])
-        np.matmul((f_c * ((fg[idx, 1] >= 0) * 2.0 - 1.0)[:, None])[:, None, :], con.frame[idx].reshape(-1, 3, 3),
+        np.matmul((f_c * (on2[idx] * 2.0 - 1.0)[:, None])[:, None, :], con.frame[idx].reshape(-1, 3, 3),
                   out=v[:, 1:2])
         # world -> sensor (u, v, w): v @ R_f @ P_f, R_f = xmat (columns: finger x, y, z), P_f: (y, -c x, c z)
         to_sensor = d.xmat[self._finger_body].reshape(-1, 3, 3) @ self._sensor_axes  # [2, 3, 3]
