@@ -10,7 +10,9 @@ unless a figure says "noisy":
 - ``pca_top2``: share of the noise-free field's variance in its first two principal components, over a
   d x alpha grid of rest poses (d levels = tension levels) plus sector-policy episodes (§3.4.2);
 - ``decode_r2``: R^2 of (d, alpha) decoded from the noise-free field on held-out episodes by a linear
-  map (ridge), by k-NN (k = 5) and by a small MLP, trained on other episodes;
+  map (ridge), by k-NN (k = 5) and by a small MLP, trained on other episodes, and by a linear map from
+  the field's first two principal components (``linear_pca2``: the best a linear 2-D latent can do);
+- ``decode_r2_noisy``: the same ridge and k-NN decodes with the default noise on;
 - ``knn_r2_noisy``: k-NN R^2 of (d, alpha, tension) with the default noise on (held-out episodes);
 - ``alpha_resolution``: 260-D distance between the rest fields of neighbouring alpha grid points at the
   lowest d (the lowest tensions), per 10 deg: the worst pair and the mean;
@@ -100,13 +102,36 @@ def r2_score(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
     return 1 - ((pred - target) ** 2).sum(0) / ((target - target.mean(0)) ** 2).sum(0)
 
 
-def ridge_r2(x_tr, y_tr, x_te, y_te, rel_lambda: float = 1e-4) -> np.ndarray:
-    """Linear decode (ridge, intercept, lambda = rel_lambda * mean eigenvalue of the training Gram) R^2 ``[K]``."""
-    mu_x, mu_y = x_tr.mean(0), y_tr.mean(0)
-    xc = x_tr - mu_x
-    gram = xc.T @ xc
-    lam = rel_lambda * np.trace(gram) / gram.shape[0]
-    w = np.linalg.solve(gram + lam * np.eye(gram.shape[0]), xc.T @ (y_tr - mu_y))
+RIDGE_LAMBDAS = 10.0 ** np.arange(-8, 1)  # relative to the mean eigenvalue of the training Gram matrix
+
+
+def _ridge_fit(x, y, rel_lambdas):
+    """Ridge weights for each relative lambda: ``(mu_x, mu_y, [W_l [D, K]])`` via one SVD."""
+    mu_x, mu_y = x.mean(0), y.mean(0)
+    u, s, vt = np.linalg.svd(x - mu_x, full_matrices=False)
+    mean_eig = (s**2).sum() / x.shape[1]
+    uty = u.T @ (y - mu_y)
+    return mu_x, mu_y, [vt.T @ ((s / (s**2 + lam * mean_eig))[:, None] * uty) for lam in rel_lambdas]
+
+
+def ridge_r2(x_tr, y_tr, x_te, y_te, rel_lambda: float | None = None, groups: np.ndarray | None = None) -> np.ndarray:
+    """Linear decode (ridge with intercept) R^2 ``[K]`` on the test rows.
+
+    ``rel_lambda`` (relative to the mean eigenvalue of the training Gram matrix) fixed, or chosen from
+    ``RIDGE_LAMBDAS`` by cross-validation over ``groups`` (one group per training episode; default: 4
+    contiguous blocks), so the linear decode is as good as a linear decode gets on these data.
+    """
+    if rel_lambda is None:
+        if groups is None:
+            groups = np.arange(len(x_tr)) * 4 // len(x_tr)
+        err = np.zeros(len(RIDGE_LAMBDAS))
+        for g in np.unique(groups):
+            fold = groups == g
+            mu_x, mu_y, ws = _ridge_fit(x_tr[~fold], y_tr[~fold], RIDGE_LAMBDAS)
+            scale = y_tr.std(0) + 1e-12
+            err += [(((((x_tr[fold] - mu_x) @ w + mu_y) - y_tr[fold]) / scale) ** 2).sum() for w in ws]
+        rel_lambda = float(RIDGE_LAMBDAS[int(np.argmin(err))])
+    mu_x, mu_y, (w,) = _ridge_fit(x_tr, y_tr, [rel_lambda])
     return r2_score((x_te - mu_x) @ w + mu_y, y_te)
 
 
@@ -173,11 +198,24 @@ def history(env: CableEnv, d_m: float = 0.26, alpha_deg: float = 20.0, steps: in
             "pose_gap_mm": float(1e3 * abs(s_lo[0] - s_hi[0]))}
 
 
+def linear_pca2_r2(x_tr, y_tr, x_te, y_te) -> np.ndarray:
+    """Linear decode from the first two principal components of the training fields (a linear 2-D latent) R^2."""
+    mu = x_tr.mean(0)
+    _, _, vt = np.linalg.svd(x_tr - mu, full_matrices=False)
+    return ridge_r2((x_tr - mu) @ vt[:2].T, y_tr, (x_te - mu) @ vt[:2].T, y_te)
+
+
 def decode_split(train: dict, test: dict, keys: int = 2) -> tuple[np.ndarray, ...]:
     """Flatten episodes into (x_tr, y_tr, x_te, y_te); ``keys`` state columns (2: d, alpha; 3: + tension)."""
     def flat(r):
         return r["fields"].reshape(-1, r["fields"].shape[-1]), r["state"][..., :keys].reshape(-1, keys)
     return (*flat(train), *flat(test))
+
+
+def episode_groups(train: dict) -> np.ndarray:
+    """The training episode of each flattened row ``[E * T]`` (for cross-validating the ridge by episode)."""
+    e, t = train["fields"].shape[:2]
+    return np.repeat(np.arange(e), t)
 
 
 def measure(n_d: int, n_alpha: int, episodes: int, test_episodes: int, steps: int, seed: int,
@@ -190,14 +228,18 @@ def measure(n_d: int, n_alpha: int, episodes: int, test_episodes: int, steps: in
     pca = pca_fractions(np.concatenate([grid["fields"].reshape(-1, grid["fields"].shape[-1]),
                                         train["fields"].reshape(-1, train["fields"].shape[-1])]))
     split = decode_split(train, test)
-    decode = {"ridge": ridge_r2(*split), "knn": knn_r2(*split)}
+    groups = episode_groups(train)
+    decode = {"ridge": ridge_r2(*split, groups=groups), "knn": knn_r2(*split), "linear_pca2": linear_pca2_r2(*split)}
     if mlp:
         decode["mlp"] = mlp_r2(*split)
     noisy_train = rollouts(make_env(False, steps, seed), episodes, steps, policy_seed=seed)
     noisy_test = rollouts(make_env(False, steps, seed + 1000), test_episodes, steps, policy_seed=seed + 1000)
-    knn_noisy = knn_r2(*decode_split(noisy_train, noisy_test, keys=3))
+    noisy = decode_split(noisy_train, noisy_test, keys=3)
+    knn_noisy = knn_r2(*noisy)
+    decode_noisy = {"ridge": ridge_r2(*noisy, groups=episode_groups(noisy_train))[:2], "knn": knn_noisy[:2]}
     return {
-        "pca": pca, "decode": decode, "knn_noisy": knn_noisy, "alpha_resolution": alpha_resolution(grid),
+        "pca": pca, "decode": decode, "decode_noisy": decode_noisy, "knn_noisy": knn_noisy,
+        "alpha_resolution": alpha_resolution(grid),
         "alpha_resolution_by_d": [alpha_resolution(grid, i) for i in range(n_d)],
         "history": history(make_env(True, steps, seed)),
         "executed_vs_command": _executed_vs_command(noisy_train),
@@ -217,7 +259,7 @@ def _plots(res: dict, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    fig, ax = plt.subplots(1, 4, figsize=(17, 3.6))
     k = np.arange(1, 11)
     ax[0].semilogy(k, res["pca"][:10], "o-")
     ax[0].set(xlabel="principal component", ylabel="share of variance", title="noise-free field (grid + episodes)")
@@ -227,10 +269,19 @@ def _plots(res: dict, out: Path) -> None:
     ax[1].set(xlabel="d (m)", ylabel="||Δ field|| per 10° (mm)", title="alpha resolution")
     ax[1].legend()
     grid = res["_data"]["grid"]
-    ax[2].imshow(np.linalg.norm(grid["fields"].reshape(*grid["fields"].shape[:2], -1, 2), axis=-1).max(-1),
-                 origin="lower", aspect="auto",
-                 extent=[grid["alpha_deg"][0], grid["alpha_deg"][-1], grid["d_m"][0], grid["d_m"][-1]])
-    ax[2].set(xlabel="alpha (deg)", ylabel="d (m)", title="largest marker displacement (mm)")
+    im = ax[2].imshow(np.linalg.norm(grid["fields"].reshape(*grid["fields"].shape[:2], -1, 2), axis=-1).max(-1),
+                      origin="lower", aspect="auto",
+                      extent=[grid["alpha_deg"][0], grid["alpha_deg"][-1], grid["d_m"][0], grid["d_m"][-1]])
+    fig.colorbar(im, ax=ax[2], label="mm")
+    ax[2].set(xlabel="alpha (deg)", ylabel="d (m)", title="largest marker displacement at rest")
+    noisy = res["_data"]["noisy_train"]
+    step_s = 0.2
+    for key, style in (("action", "--"), ("applied", "-")):
+        xy = np.cumsum(noisy[key][0], axis=0) * step_s * 1e3
+        ax[3].plot(xy[:100, 0], xy[:100, 1], style, label={"action": "commanded (integrated)", "applied": "executed"}[key])
+    ax[3].set(xlabel="x (mm, from the start)", ylabel="y (mm)", title="first 20 s of a noisy episode")
+    ax[3].axis("equal")
+    ax[3].legend()
     fig.tight_layout()
     fig.savefig(out / "realism_field.png", dpi=120)
     plt.close(fig)
@@ -239,10 +290,7 @@ def _plots(res: dict, out: Path) -> None:
     train = res["_data"]["train"]
     x_tr, y_tr, x_te, y_te = decode_split(train, test)
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.8))
-    mu_x, mu_y = x_tr.mean(0), y_tr.mean(0)
-    xc = x_tr - mu_x
-    gram = xc.T @ xc
-    w = np.linalg.solve(gram + 1e-4 * np.trace(gram) / gram.shape[0] * np.eye(gram.shape[0]), xc.T @ (y_tr - mu_y))
+    mu_x, mu_y, (w,) = _ridge_fit(x_tr, y_tr, [1e-4])
     lin = (x_te - mu_x) @ w + mu_y
     idx = torch.cdist(torch.as_tensor(x_te), torch.as_tensor(x_tr)).topk(5, largest=False).indices.numpy()
     knn = y_tr[idx].mean(1)
@@ -277,6 +325,8 @@ def main(argv: list[str] | None = None) -> None:
          "components": [round(float(v), 6) for v in res["pca"][:4]], "goal": "< 0.99"},
         *({"figure": f"decode_r2_{name}", "d": round(float(r2[0]), 4), "alpha": round(float(r2[1]), 4),
            "unit": "R^2 on held-out episodes, noise-free"} for name, r2 in res["decode"].items()),
+        *({"figure": f"decode_r2_{name}_noisy", "d": round(float(r2[0]), 4), "alpha": round(float(r2[1]), 4),
+           "unit": "R^2 on held-out episodes, default noise"} for name, r2 in res["decode_noisy"].items()),
         {"figure": "knn_r2_noisy", "d": round(float(res["knn_noisy"][0]), 4),
          "alpha": round(float(res["knn_noisy"][1]), 4), "tension": round(float(res["knn_noisy"][2]), 4),
          "unit": "R^2 on held-out episodes, default noise", "goal": ">= 0.9"},

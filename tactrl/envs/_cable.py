@@ -18,8 +18,8 @@ What makes it as hard as the real rig (§3.4.6, §3.5; the assets README has the
   wedges it between the fingers, N = N0 + kappa_w |F|; the Hertz patch follows (radius, indentation,
   stiffness, friction limit mu N, centre of pressure and elongation; see the sensor's legend).
 
-Legend (cont.): h -> ``rig_pull_height_mm``, kappa_w -> ``rig_wedge_load_ratio``, x_v -> ``_viscous``,
-c_slip -> ``_gel_ref[:2]`` (``_gel_ref[2]``: the twist's rest angle).
+Legend (cont.): h -> ``rig_pull_height_mm``, kappa_w -> ``rig_wedge_load_ratio``, x_v -> ``_gel.viscous``,
+c_slip -> ``_gel.ref[:2]`` (``_gel.ref[2]``: the twist's rest angle).
 """
 
 from __future__ import annotations
@@ -162,6 +162,19 @@ class _GelState:
     force_n: np.ndarray = field(default_factory=lambda: np.zeros(2))  # F: the gel's force on the rig
 
 
+@dataclass(slots=True)
+class _GelDynamics:
+    """The gel's evolving state, held outside the env (an nn.Module, whose attribute writes are slow)."""
+
+    ref: np.ndarray = field(default_factory=lambda: np.zeros(3))  # (c_slip x, c_slip y, twist rest) (m, rad)
+    viscous: np.ndarray = field(default_factory=lambda: np.zeros(3))  # x_v of the Maxwell arms (m, rad)
+    load_fast: np.ndarray = field(default_factory=lambda: np.zeros(3))  # pad load (N, P_x, P_y): Kelvin-Voigt part
+    load_slow: np.ndarray = field(default_factory=lambda: np.zeros(3))  # ... and the creeping part
+    chunks: int = 0  # mocap updates since reset (the Maxwell arms update every few)
+    contact_scale: float = 1.0  # a / a0 the joint stiffnesses are set for
+    k0_shear: float = 0.0  # instantaneous tangential stiffness now (N/m)
+
+
 class CableEnv(MjEnvCommon, EnvBase):
     """Planar elastic-cable manipulation from GelSight touch (dissertation §3.4.1–3.4.2).
 
@@ -202,6 +215,7 @@ class CableEnv(MjEnvCommon, EnvBase):
         device: str | torch.device = "cpu",
     ) -> None:
         super().__init__(device=device, batch_size=torch.Size([]))
+        self._gel = _GelDynamics()
         self.world = coerce_params(world, CableWorldParams, "world")
         self.gel_params = coerce_params(gelsight, GelSightParams, "gelsight")
         self.workspace = self.world.workspace
@@ -220,12 +234,6 @@ class CableEnv(MjEnvCommon, EnvBase):
         self._grasp = np.zeros(2)
         w = self.world
         self._arm = ArmTracking(w.arm_tracking, w.step_s / int(w.interp_chunks), int(w.interp_chunks))
-        # the pad's load (N, P_x, P_y) as the gel feels it: Kelvin-Voigt and creeping parts (Lee-Radok)
-        self._load_fast = np.zeros(3)
-        self._load_slow = np.zeros(3)
-        self._load_target = np.zeros(3)
-        self._gel_ref = np.zeros(3)
-        self._viscous = np.zeros(3)
         self._baseline = np.zeros((self.sensor.num_markers, 2))
         self._t0 = 0.0
         self._steps = 0
@@ -265,9 +273,8 @@ class CableEnv(MjEnvCommon, EnvBase):
         # standard linear solid: the spring reference follows the Maxwell arm every few mocap updates
         # (every <= tau / 10: an exact exponential update per interval, the deflection held over it)
         chunk_s = w.step_s / int(w.interp_chunks)
-        self._relax_every = max(1, int(g.relaxation_time_s / (10.0 * chunk_s)))
+        self._relax_every = max(1, int(g.relaxation_time_s / (10.0 * chunk_s) + 1e-9))
         self._viscous_gain = -math.expm1(-self._relax_every * chunk_s / g.relaxation_time_s)  # 1 - exp(-dt / tau)
-        self._chunk_count = 0
         self._viscous_share = g.relaxation_ratio / (1.0 + g.relaxation_ratio)  # k_1 / k_0
         q0 = int(self._qadr[0])
         contiguous = list(self._qadr) == [q0, q0 + 1, q0 + 2]
@@ -277,8 +284,8 @@ class CableEnv(MjEnvCommon, EnvBase):
     def _reset_contact(self) -> None:
         """Joint stiffnesses of the unloaded patch (radius a0): k_0 = (1 + r_1) k_inf for shear and twist."""
         self._model.jnt_stiffness[self._joints] = self._base_stiffness
-        self._contact_scale = 1.0
-        self._k0_shear = float(self._base_stiffness[0])
+        self._gel.contact_scale = 1.0
+        self._gel.k0_shear = float(self._base_stiffness[0])
 
     def _set_contact_scale(self, scale: float) -> None:
         """Rescale the joint stiffnesses to a patch of radius ``scale * a0``: shear ~ a (Mindlin), twist ~ a^3 (Lubkin).
@@ -286,11 +293,12 @@ class CableEnv(MjEnvCommon, EnvBase):
         Relative to the present values, so a stiffness set on the model from outside keeps its ratio.
         """
         m, joints = self._model, self._joints
-        ratio = float(scale) / self._contact_scale
+        gel = self._gel
+        ratio = float(scale) / gel.contact_scale
         m.jnt_stiffness[joints[:2]] *= ratio
         m.jnt_stiffness[joints[2]] *= ratio**3
-        self._contact_scale = float(scale)
-        self._k0_shear = float(m.jnt_stiffness[joints[0]])
+        gel.contact_scale = float(scale)
+        gel.k0_shear = float(m.jnt_stiffness[joints[0]])
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
@@ -337,13 +345,13 @@ class CableEnv(MjEnvCommon, EnvBase):
         n_steps = round(seconds / w.timestep_s)
         per_chunk = round(w.step_s / w.timestep_s) // int(w.interp_chunks)
         self._update_contact()
-        m, d, every = self._model, self._data, self._relax_every
+        m, d, every, gel = self._model, self._data, self._relax_every, self._gel
         if path is None:
             chunks, rest = divmod(n_steps, per_chunk)
             for _ in range(chunks):
                 mujoco.mj_step(m, d, nstep=per_chunk)
-                self._chunk_count += 1
-                if self._chunk_count % every == 0:
+                gel.chunks += 1
+                if gel.chunks % every == 0:
                     self._relax_gel()
             if rest:
                 mujoco.mj_step(m, d, nstep=rest)
@@ -352,8 +360,8 @@ class CableEnv(MjEnvCommon, EnvBase):
             for xy in path:
                 self._set_grasp(xy)
                 mujoco.mj_step(m, d, nstep=per)
-                self._chunk_count += 1
-                if self._chunk_count % every == 0:
+                gel.chunks += 1
+                if gel.chunks % every == 0:
                     self._relax_gel()
         self._creep_load(start_load, self._pad_load(), seconds)
 
@@ -362,16 +370,17 @@ class CableEnv(MjEnvCommon, EnvBase):
         if self._viscous_share == 0.0:
             return
         sl = self._gel_slice if self._gel_slice is not None else self._qadr
-        v = self._viscous
-        v += (self._data.qpos[sl] - self._gel_ref - v) * self._viscous_gain
-        self._model.qpos_spring[sl] = self._gel_ref + self._viscous_share * v
+        gel = self._gel
+        v = gel.viscous
+        v += (self._data.qpos[sl] - gel.ref - v) * self._viscous_gain
+        self._model.qpos_spring[sl] = gel.ref + self._viscous_share * v
 
     def _update_contact(self) -> None:
         """Contact stiffness for the patch the gel has now (radius from the crept normal load)."""
         if not self.gel_params.load_dependent_patch:
             return
         scale = float(self.gel_params.load_scale(self._felt_load()[0]))
-        if scale != self._contact_scale:
+        if scale != self._gel.contact_scale:
             self._set_contact_scale(scale)
 
     def _pad_load(self) -> np.ndarray:
@@ -383,12 +392,12 @@ class CableEnv(MjEnvCommon, EnvBase):
     def _felt_load(self) -> np.ndarray:
         """The load the gel's deformation follows ``[3]``: r * Kelvin-Voigt part + (1 - r) * creeping part."""
         r = self.gel_params.instant_fraction
-        return r * self._load_fast + (1.0 - r) * self._load_slow
+        return r * self._gel.load_fast + (1.0 - r) * self._gel.load_slow
 
     def _settle_load(self) -> None:
         """The gel fully relaxed under the present load (the rig stays gripped between rollouts)."""
-        self._load_fast = self._pad_load()
-        self._load_slow = self._load_fast.copy()
+        self._gel.load_fast = self._pad_load()
+        self._gel.load_slow = self._gel.load_fast.copy()
 
     def _creep_load(self, start: np.ndarray, end: np.ndarray, seconds: float) -> None:
         """Advance both parts over ``seconds`` with the load ramping from ``start`` to ``end`` (exact for a ramp)."""
@@ -397,14 +406,15 @@ class CableEnv(MjEnvCommon, EnvBase):
         g = self.gel_params
         ramp = end - start
         decay = math.exp(-seconds / g.normal_time_constant_s)
-        self._load_fast = end + (self._load_fast - start) * decay - ramp * ((1.0 - decay) * g.normal_time_constant_s / seconds)
+        gel = self._gel
+        gel.load_fast = end + (gel.load_fast - start) * decay - ramp * ((1.0 - decay) * g.normal_time_constant_s / seconds)
         decay = math.exp(-seconds / g.creep_time_s)
-        self._load_slow = end + (self._load_slow - start) * decay - ramp * ((1.0 - decay) * g.creep_time_s / seconds)
+        gel.load_slow = end + (gel.load_slow - start) * decay - ramp * ((1.0 - decay) * g.creep_time_s / seconds)
 
     def _gel_force(self) -> np.ndarray:
         """F = -k_0 (q - q_spring) = -(k_inf x + k_1 (x - x_v)): the gel's tangential force on the rig ``[2]`` (N)."""
         sl = self._shear_index
-        return -self._k0_shear * (self._data.qpos[sl] - self._model.qpos_spring[sl])
+        return -self._gel.k0_shear * (self._data.qpos[sl] - self._model.qpos_spring[sl])
 
     def _normal_force(self, force: np.ndarray) -> float:
         """N = N0 + kappa_w |F| on the sensing pad (N)."""
@@ -422,16 +432,16 @@ class CableEnv(MjEnvCommon, EnvBase):
             return False
         normal = self.gel_params.grip_force_n / (1.0 - mu * wedge)
         # slipping by s lowers the deflection x (not the gel's internal x_v): F drops by k_0 s
-        elastic, slip = coulomb_slip(total - ref, self._k0_shear, normal, mu)
+        elastic, slip = coulomb_slip(total - ref, self._gel.k0_shear, normal, mu)
         if not np.any(slip):
             return False
         m.qpos_spring[[qx, qy]] = ref + slip
-        self._gel_ref[:2] += slip
+        self._gel.ref[:2] += slip
         return True
 
     def _gel_state(self) -> _GelState:
         d = self._data
-        ref = self._gel_ref[:2]
+        ref = self._gel.ref[:2]
         shear = (d.qpos[self._shear_index] - ref) * 1e3
         return _GelState(shear_mm=shear, twist_rad=float(d.qpos[self._qadr[2]]) - self._spring0_twist,
                          centre_mm=ref * 1e3, force_n=self._gel_force())
@@ -493,9 +503,7 @@ class CableEnv(MjEnvCommon, EnvBase):
         self.sensor.seed(int(self._rng.integers(2**63 - 1)))
         mujoco.mj_resetData(m, d)
         m.qpos_spring[:] = self._spring0
-        self._gel_ref = self._spring0[self._qadr].copy()
-        self._viscous = np.zeros(3)
-        self._chunk_count = 0
+        self._gel = _GelDynamics(ref=self._spring0[self._qadr].copy())
         self._reset_contact()
         ws = self.workspace
         alpha0 = (math.radians(w.start_angle_deg) if w.start_angle_deg is not None

@@ -1,7 +1,7 @@
 """Tactile sensor models computed from MuJoCo contact and compliance data."""
 
 from .biotac import APICAL_TUFT, BioTacModel, BioTacParams, BioTacReading, FingertipContacts
-from .gelsight import GelSightModel, GelSightParams, coulomb_slip, marker_grid_mm
+from .gelsight import ContactPatch, GelSightModel, GelSightParams, coulomb_slip, marker_grid_mm
 
-__all__ = ["APICAL_TUFT", "BioTacModel", "BioTacParams", "BioTacReading", "FingertipContacts",
+__all__ = ["APICAL_TUFT", "BioTacModel", "BioTacParams", "BioTacReading", "ContactPatch", "FingertipContacts",
            "GelSightModel", "GelSightParams", "coulomb_slip", "marker_grid_mm"]

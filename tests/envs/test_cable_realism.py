@@ -55,21 +55,18 @@ def test_noise_free_field_is_not_a_linear_image_of_two_numbers(world_data):
 
 def test_a_linear_two_d_latent_does_not_decode_the_state(world_data):
     """PCA alone finds no 2-D latent that reads out (d, alpha) linearly; a nonlinear readout of the field does."""
-    x_tr, y_tr, x_te, y_te = cr.decode_split(world_data["train"], world_data["test"])
-    mu = x_tr.mean(0)
-    _, _, vt = np.linalg.svd(x_tr - mu, full_matrices=False)
-    z_tr, z_te = (x_tr - mu) @ vt[:2].T, (x_te - mu) @ vt[:2].T
-    linear_2d = cr.ridge_r2(z_tr, y_tr, z_te, y_te)
-    knn = cr.knn_r2(x_tr, y_tr, x_te, y_te)
+    split = cr.decode_split(world_data["train"], world_data["test"])
+    linear_2d = cr.linear_pca2_r2(*split)
+    knn = cr.knn_r2(*split)
     # measured: linear from the 2-D PCA latent d 0.83, alpha -0.26; k-NN on the field 0.994, 0.98
     assert np.all(knn >= 0.95), knn
     assert linear_2d[0] <= knn[0] - 0.05 and linear_2d[1] <= knn[1] - 0.3, (linear_2d, knn)
 
 
 def test_linear_decode_of_alpha_is_clearly_worse_than_nonlinear_with_the_default_noise(world_data):
-    x_tr, y_tr, x_te, y_te = cr.decode_split(world_data["noisy_train"], world_data["noisy_test"])
-    ridge = cr.ridge_r2(x_tr, y_tr, x_te, y_te)
-    knn = cr.knn_r2(x_tr, y_tr, x_te, y_te)
+    split = cr.decode_split(world_data["noisy_train"], world_data["noisy_test"])
+    ridge = cr.ridge_r2(*split, groups=cr.episode_groups(world_data["noisy_train"]))  # lambda by episode CV
+    knn = cr.knn_r2(*split)
     # measured over four seed pairs: ridge leaves 12-21x the unexplained alpha variance of k-NN; 4x is the margin
     assert 1 - ridge[1] >= 4 * (1 - knn[1]), (ridge, knn)
 
