@@ -27,6 +27,7 @@ of the world too (options a version lacks are skipped), which is how the README'
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -90,11 +91,32 @@ def rollouts(env: CableEnv, episodes: int, steps: int, policy_seed: int = 0) -> 
             "action": tds["action"].double().numpy(), "applied": nxt["safety", "applied_action"].double().numpy()}
 
 
+def _one_blas_thread():
+    """BLAS on one thread for these small (D = 260) problems: threads only spin against each other on a busy
+    2-core machine (measured 10x slower there). threadpoolctl where installed, else nothing."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
+
+
+def _principal_axes(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (descending) and eigenvectors ``[D, D]`` of the scatter matrix of the centred rows of ``x``.
+
+    Through the D x D scatter matrix rather than an SVD of the N x D data: the same numbers, and far
+    cheaper where a multi-threaded BLAS competes for two busy cores.
+    """
+    xc = x - x.mean(0)
+    with _one_blas_thread():
+        evals, evecs = np.linalg.eigh(xc.T @ xc)
+    return np.maximum(evals[::-1], 0.0), evecs[:, ::-1]
+
+
 def pca_fractions(fields: np.ndarray) -> np.ndarray:
-    """Share of variance per principal component of ``fields [..., D]`` (centred), descending ``[min(N, D)]``."""
-    x = fields.reshape(-1, fields.shape[-1])
-    s = np.linalg.svd(x - x.mean(0), compute_uv=False) ** 2
-    return s / s.sum()
+    """Share of variance per principal component of ``fields [..., D]`` (centred), descending ``[D]``."""
+    evals, _ = _principal_axes(fields.reshape(-1, fields.shape[-1]))
+    return evals / evals.sum()
 
 
 def r2_score(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -106,12 +128,15 @@ RIDGE_LAMBDAS = 10.0 ** np.arange(-8, 1)  # relative to the mean eigenvalue of t
 
 
 def _ridge_fit(x, y, rel_lambdas):
-    """Ridge weights for each relative lambda: ``(mu_x, mu_y, [W_l [D, K]])`` via one SVD."""
+    """Ridge weights for each relative lambda: ``(mu_x, mu_y, [W_l [D, K]])`` via one eigendecomposition."""
     mu_x, mu_y = x.mean(0), y.mean(0)
-    u, s, vt = np.linalg.svd(x - mu_x, full_matrices=False)
-    mean_eig = (s**2).sum() / x.shape[1]
-    uty = u.T @ (y - mu_y)
-    return mu_x, mu_y, [vt.T @ ((s / (s**2 + lam * mean_eig))[:, None] * uty) for lam in rel_lambdas]
+    xc = x - mu_x
+    with _one_blas_thread():
+        evals, evecs = np.linalg.eigh(xc.T @ xc)
+        vty = evecs.T @ (xc.T @ (y - mu_y))
+    evals = np.maximum(evals, 0.0)
+    mean_eig = evals.sum() / x.shape[1]
+    return mu_x, mu_y, [evecs @ (vty / (evals + lam * mean_eig)[:, None]) for lam in rel_lambdas]
 
 
 def ridge_r2(x_tr, y_tr, x_te, y_te, rel_lambda: float | None = None, groups: np.ndarray | None = None) -> np.ndarray:
@@ -201,8 +226,8 @@ def history(env: CableEnv, d_m: float = 0.26, alpha_deg: float = 20.0, steps: in
 def linear_pca2_r2(x_tr, y_tr, x_te, y_te) -> np.ndarray:
     """Linear decode from the first two principal components of the training fields (a linear 2-D latent) R^2."""
     mu = x_tr.mean(0)
-    _, _, vt = np.linalg.svd(x_tr - mu, full_matrices=False)
-    return ridge_r2((x_tr - mu) @ vt[:2].T, y_tr, (x_te - mu) @ vt[:2].T, y_te)
+    _, axes = _principal_axes(x_tr)
+    return ridge_r2((x_tr - mu) @ axes[:, :2], y_tr, (x_te - mu) @ axes[:, :2], y_te)
 
 
 def decode_split(train: dict, test: dict, keys: int = 2) -> tuple[np.ndarray, ...]:
