@@ -82,13 +82,15 @@ def rest_grid(env: CableEnv, n_d: int, n_alpha: int, hold_s: float = 4.0) -> dic
 
 
 def rollouts(env: CableEnv, episodes: int, steps: int, policy_seed: int = 0) -> dict[str, np.ndarray]:
-    """§3.4.2 sector-policy episodes: ``fields [E, T, 260]``, ``state [E, T, 3]``, ``action``/``applied`` ``[E, T, 2]``."""
+    """§3.4.2 sector-policy episodes: ``fields [E, T, 260]``, ``state [E, T, 3]``, ``action``/``applied`` ``[E, T, 2]``,
+    ``bounded [E, T]`` (the workspace or speed bound acted)."""
     policy = RandomSectorPolicy(seed=policy_seed)
     tds = torch.stack([env.rollout(steps, policy, break_when_any_done=False) for _ in range(episodes)])
     nxt = tds["next"]
     state = torch.cat([nxt["state", "cable_length"], nxt["state", "cable_angle"], nxt["state", "cable_tension"]], -1)
     return {"fields": nxt["observation"].double().numpy(), "state": state.double().numpy(),
-            "action": tds["action"].double().numpy(), "applied": nxt["safety", "applied_action"].double().numpy()}
+            "action": tds["action"].double().numpy(), "applied": nxt["safety", "applied_action"].double().numpy(),
+            "bounded": (nxt["safety", "projected"] | nxt["safety", "clipped"])[..., 0].numpy()}
 
 
 def _one_blas_thread():
@@ -140,7 +142,12 @@ def _ridge_fit(x, y, rel_lambdas):
 
 
 def ridge_r2(x_tr, y_tr, x_te, y_te, rel_lambda: float | None = None, groups: np.ndarray | None = None) -> np.ndarray:
-    """Linear decode (ridge with intercept) R^2 ``[K]`` on the test rows.
+    """Linear decode (ridge with intercept) R^2 ``[K]`` on the test rows (see :func:`ridge_predict`)."""
+    return r2_score(ridge_predict(x_tr, y_tr, x_te, rel_lambda, groups), y_te)
+
+
+def ridge_predict(x_tr, y_tr, x_te, rel_lambda: float | None = None, groups: np.ndarray | None = None) -> np.ndarray:
+    """Linear decode (ridge with intercept) of the test rows ``[N_te, K]``.
 
     ``rel_lambda`` (relative to the mean eigenvalue of the training Gram matrix) fixed, or chosen from
     ``RIDGE_LAMBDAS`` by cross-validation over ``groups`` (one group per training episode; default: 4
@@ -157,7 +164,7 @@ def ridge_r2(x_tr, y_tr, x_te, y_te, rel_lambda: float | None = None, groups: np
             err += [(((((x_tr[fold] - mu_x) @ w + mu_y) - y_tr[fold]) / scale) ** 2).sum() for w in ws]
         rel_lambda = float(RIDGE_LAMBDAS[int(np.argmin(err))])
     mu_x, mu_y, (w,) = _ridge_fit(x_tr, y_tr, [rel_lambda])
-    return r2_score((x_te - mu_x) @ w + mu_y, y_te)
+    return (x_te - mu_x) @ w + mu_y
 
 
 def knn_r2(x_tr, y_tr, x_te, y_te, k: int = 5) -> np.ndarray:
@@ -300,12 +307,12 @@ def _plots(res: dict, out: Path) -> None:
     fig.colorbar(im, ax=ax[2], label="mm")
     ax[2].set(xlabel="alpha (deg)", ylabel="d (m)", title="largest marker displacement at rest")
     noisy = res["_data"]["noisy_train"]
-    step_s = 0.2
-    for key, style in (("action", "--"), ("applied", "-")):
-        xy = np.cumsum(noisy[key][0], axis=0) * step_s * 1e3
-        ax[3].plot(xy[:100, 0], xy[:100, 1], style, label={"action": "commanded (integrated)", "applied": "executed"}[key])
-    ax[3].set(xlabel="x (mm, from the start)", ylabel="y (mm)", title="first 20 s of a noisy episode")
-    ax[3].axis("equal")
+    t = 0.2 * np.arange(1, 151)
+    ax[3].step(t, 1e3 * noisy["action"][0, :150, 0], "--", where="post", label="commanded")
+    ax[3].step(t, 1e3 * noisy["applied"][0, :150, 0], "-", where="post", label="executed")
+    for k in np.flatnonzero(noisy["bounded"][0, :150]):
+        ax[3].axvspan(t[k] - 0.2, t[k], color="0.85", lw=0)
+    ax[3].set(xlabel="t (s)", ylabel="v_x (mm/s)", title="noisy episode (grey: a bound acted)")
     ax[3].legend()
     fig.tight_layout()
     fig.savefig(out / "realism_field.png", dpi=120)
@@ -315,8 +322,7 @@ def _plots(res: dict, out: Path) -> None:
     train = res["_data"]["train"]
     x_tr, y_tr, x_te, y_te = decode_split(train, test)
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.8))
-    mu_x, mu_y, (w,) = _ridge_fit(x_tr, y_tr, [1e-4])
-    lin = (x_te - mu_x) @ w + mu_y
+    lin = ridge_predict(x_tr, y_tr, x_te, groups=episode_groups(train))
     idx = torch.cdist(torch.as_tensor(x_te), torch.as_tensor(x_tr)).topk(5, largest=False).indices.numpy()
     knn = y_tr[idx].mean(1)
     for i, (name, scale) in enumerate((("d (m)", 1.0), ("alpha (deg)", 180 / math.pi))):
