@@ -10,7 +10,9 @@ unless a figure says "noisy":
 - ``pca_top2``: share of the noise-free field's variance in its first two principal components, over a
   d x alpha grid of rest poses (d levels = tension levels) plus sector-policy episodes (§3.4.2);
 - ``decode_r2``: R^2 of (d, alpha) decoded from the noise-free field on held-out episodes by a linear
-  map (ridge), by k-NN (k = 5) and by a small MLP, trained on other episodes;
+  map (ridge), by k-NN (k = 5) and by a small MLP, trained on other episodes, and by a linear map from
+  the field's first two principal components (``linear_pca2``: the best a linear 2-D latent can do);
+- ``decode_r2_noisy``: the same ridge and k-NN decodes with the default noise on;
 - ``knn_r2_noisy``: k-NN R^2 of (d, alpha, tension) with the default noise on (held-out episodes);
 - ``alpha_resolution``: 260-D distance between the rest fields of neighbouring alpha grid points at the
   lowest d (the lowest tensions), per 10 deg: the worst pair and the mean;
@@ -25,6 +27,7 @@ of the world too (options a version lacks are skipped), which is how the README'
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import json
 import math
@@ -79,20 +82,43 @@ def rest_grid(env: CableEnv, n_d: int, n_alpha: int, hold_s: float = 4.0) -> dic
 
 
 def rollouts(env: CableEnv, episodes: int, steps: int, policy_seed: int = 0) -> dict[str, np.ndarray]:
-    """§3.4.2 sector-policy episodes: ``fields [E, T, 260]``, ``state [E, T, 3]``, ``action``/``applied`` ``[E, T, 2]``."""
+    """§3.4.2 sector-policy episodes: ``fields [E, T, 260]``, ``state [E, T, 3]``, ``action``/``applied`` ``[E, T, 2]``,
+    ``bounded [E, T]`` (the workspace or speed bound acted)."""
     policy = RandomSectorPolicy(seed=policy_seed)
     tds = torch.stack([env.rollout(steps, policy, break_when_any_done=False) for _ in range(episodes)])
     nxt = tds["next"]
     state = torch.cat([nxt["state", "cable_length"], nxt["state", "cable_angle"], nxt["state", "cable_tension"]], -1)
     return {"fields": nxt["observation"].double().numpy(), "state": state.double().numpy(),
-            "action": tds["action"].double().numpy(), "applied": nxt["safety", "applied_action"].double().numpy()}
+            "action": tds["action"].double().numpy(), "applied": nxt["safety", "applied_action"].double().numpy(),
+            "bounded": (nxt["safety", "projected"] | nxt["safety", "clipped"])[..., 0].numpy()}
+
+
+def _one_blas_thread():
+    """BLAS on one thread for these small (D = 260) problems: threads only spin against each other on a busy
+    2-core machine (measured 10x slower there). threadpoolctl where installed, else nothing."""
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover - optional
+        return contextlib.nullcontext()
+    return threadpool_limits(1, user_api="blas")
+
+
+def _principal_axes(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues (descending) and eigenvectors ``[D, D]`` of the scatter matrix of the centred rows of ``x``.
+
+    Through the D x D scatter matrix rather than an SVD of the N x D data: the same numbers, and far
+    cheaper where a multi-threaded BLAS competes for two busy cores.
+    """
+    xc = x - x.mean(0)
+    with _one_blas_thread():
+        evals, evecs = np.linalg.eigh(xc.T @ xc)
+    return np.maximum(evals[::-1], 0.0), evecs[:, ::-1]
 
 
 def pca_fractions(fields: np.ndarray) -> np.ndarray:
-    """Share of variance per principal component of ``fields [..., D]`` (centred), descending ``[min(N, D)]``."""
-    x = fields.reshape(-1, fields.shape[-1])
-    s = np.linalg.svd(x - x.mean(0), compute_uv=False) ** 2
-    return s / s.sum()
+    """Share of variance per principal component of ``fields [..., D]`` (centred), descending ``[D]``."""
+    evals, _ = _principal_axes(fields.reshape(-1, fields.shape[-1]))
+    return evals / evals.sum()
 
 
 def r2_score(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
@@ -100,14 +126,45 @@ def r2_score(pred: np.ndarray, target: np.ndarray) -> np.ndarray:
     return 1 - ((pred - target) ** 2).sum(0) / ((target - target.mean(0)) ** 2).sum(0)
 
 
-def ridge_r2(x_tr, y_tr, x_te, y_te, rel_lambda: float = 1e-4) -> np.ndarray:
-    """Linear decode (ridge, intercept, lambda = rel_lambda * mean eigenvalue of the training Gram) R^2 ``[K]``."""
-    mu_x, mu_y = x_tr.mean(0), y_tr.mean(0)
-    xc = x_tr - mu_x
-    gram = xc.T @ xc
-    lam = rel_lambda * np.trace(gram) / gram.shape[0]
-    w = np.linalg.solve(gram + lam * np.eye(gram.shape[0]), xc.T @ (y_tr - mu_y))
-    return r2_score((x_te - mu_x) @ w + mu_y, y_te)
+RIDGE_LAMBDAS = 10.0 ** np.arange(-8, 1)  # relative to the mean eigenvalue of the training Gram matrix
+
+
+def _ridge_fit(x, y, rel_lambdas):
+    """Ridge weights for each relative lambda: ``(mu_x, mu_y, [W_l [D, K]])`` via one eigendecomposition."""
+    mu_x, mu_y = x.mean(0), y.mean(0)
+    xc = x - mu_x
+    with _one_blas_thread():
+        evals, evecs = np.linalg.eigh(xc.T @ xc)
+        vty = evecs.T @ (xc.T @ (y - mu_y))
+    evals = np.maximum(evals, 0.0)
+    mean_eig = evals.sum() / x.shape[1]
+    return mu_x, mu_y, [evecs @ (vty / (evals + lam * mean_eig)[:, None]) for lam in rel_lambdas]
+
+
+def ridge_r2(x_tr, y_tr, x_te, y_te, rel_lambda: float | None = None, groups: np.ndarray | None = None) -> np.ndarray:
+    """Linear decode (ridge with intercept) R^2 ``[K]`` on the test rows (see :func:`ridge_predict`)."""
+    return r2_score(ridge_predict(x_tr, y_tr, x_te, rel_lambda, groups), y_te)
+
+
+def ridge_predict(x_tr, y_tr, x_te, rel_lambda: float | None = None, groups: np.ndarray | None = None) -> np.ndarray:
+    """Linear decode (ridge with intercept) of the test rows ``[N_te, K]``.
+
+    ``rel_lambda`` (relative to the mean eigenvalue of the training Gram matrix) fixed, or chosen from
+    ``RIDGE_LAMBDAS`` by cross-validation over ``groups`` (one group per training episode; default: 4
+    contiguous blocks), so the linear decode is as good as a linear decode gets on these data.
+    """
+    if rel_lambda is None:
+        if groups is None:
+            groups = np.arange(len(x_tr)) * 4 // len(x_tr)
+        err = np.zeros(len(RIDGE_LAMBDAS))
+        for g in np.unique(groups):
+            fold = groups == g
+            mu_x, mu_y, ws = _ridge_fit(x_tr[~fold], y_tr[~fold], RIDGE_LAMBDAS)
+            scale = y_tr.std(0) + 1e-12
+            err += [(((((x_tr[fold] - mu_x) @ w + mu_y) - y_tr[fold]) / scale) ** 2).sum() for w in ws]
+        rel_lambda = float(RIDGE_LAMBDAS[int(np.argmin(err))])
+    mu_x, mu_y, (w,) = _ridge_fit(x_tr, y_tr, [rel_lambda])
+    return (x_te - mu_x) @ w + mu_y
 
 
 def knn_r2(x_tr, y_tr, x_te, y_te, k: int = 5) -> np.ndarray:
@@ -173,11 +230,24 @@ def history(env: CableEnv, d_m: float = 0.26, alpha_deg: float = 20.0, steps: in
             "pose_gap_mm": float(1e3 * abs(s_lo[0] - s_hi[0]))}
 
 
+def linear_pca2_r2(x_tr, y_tr, x_te, y_te) -> np.ndarray:
+    """Linear decode from the first two principal components of the training fields (a linear 2-D latent) R^2."""
+    mu = x_tr.mean(0)
+    _, axes = _principal_axes(x_tr)
+    return ridge_r2((x_tr - mu) @ axes[:, :2], y_tr, (x_te - mu) @ axes[:, :2], y_te)
+
+
 def decode_split(train: dict, test: dict, keys: int = 2) -> tuple[np.ndarray, ...]:
     """Flatten episodes into (x_tr, y_tr, x_te, y_te); ``keys`` state columns (2: d, alpha; 3: + tension)."""
     def flat(r):
         return r["fields"].reshape(-1, r["fields"].shape[-1]), r["state"][..., :keys].reshape(-1, keys)
     return (*flat(train), *flat(test))
+
+
+def episode_groups(train: dict) -> np.ndarray:
+    """The training episode of each flattened row ``[E * T]`` (for cross-validating the ridge by episode)."""
+    e, t = train["fields"].shape[:2]
+    return np.repeat(np.arange(e), t)
 
 
 def measure(n_d: int, n_alpha: int, episodes: int, test_episodes: int, steps: int, seed: int,
@@ -190,14 +260,18 @@ def measure(n_d: int, n_alpha: int, episodes: int, test_episodes: int, steps: in
     pca = pca_fractions(np.concatenate([grid["fields"].reshape(-1, grid["fields"].shape[-1]),
                                         train["fields"].reshape(-1, train["fields"].shape[-1])]))
     split = decode_split(train, test)
-    decode = {"ridge": ridge_r2(*split), "knn": knn_r2(*split)}
+    groups = episode_groups(train)
+    decode = {"ridge": ridge_r2(*split, groups=groups), "knn": knn_r2(*split), "linear_pca2": linear_pca2_r2(*split)}
     if mlp:
         decode["mlp"] = mlp_r2(*split)
     noisy_train = rollouts(make_env(False, steps, seed), episodes, steps, policy_seed=seed)
     noisy_test = rollouts(make_env(False, steps, seed + 1000), test_episodes, steps, policy_seed=seed + 1000)
-    knn_noisy = knn_r2(*decode_split(noisy_train, noisy_test, keys=3))
+    noisy = decode_split(noisy_train, noisy_test, keys=3)
+    knn_noisy = knn_r2(*noisy)
+    decode_noisy = {"ridge": ridge_r2(*noisy, groups=episode_groups(noisy_train))[:2], "knn": knn_noisy[:2]}
     return {
-        "pca": pca, "decode": decode, "knn_noisy": knn_noisy, "alpha_resolution": alpha_resolution(grid),
+        "pca": pca, "decode": decode, "decode_noisy": decode_noisy, "knn_noisy": knn_noisy,
+        "alpha_resolution": alpha_resolution(grid),
         "alpha_resolution_by_d": [alpha_resolution(grid, i) for i in range(n_d)],
         "history": history(make_env(True, steps, seed)),
         "executed_vs_command": _executed_vs_command(noisy_train),
@@ -217,7 +291,7 @@ def _plots(res: dict, out: Path) -> None:
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.6))
+    fig, ax = plt.subplots(1, 4, figsize=(17, 3.6))
     k = np.arange(1, 11)
     ax[0].semilogy(k, res["pca"][:10], "o-")
     ax[0].set(xlabel="principal component", ylabel="share of variance", title="noise-free field (grid + episodes)")
@@ -227,10 +301,19 @@ def _plots(res: dict, out: Path) -> None:
     ax[1].set(xlabel="d (m)", ylabel="||Δ field|| per 10° (mm)", title="alpha resolution")
     ax[1].legend()
     grid = res["_data"]["grid"]
-    ax[2].imshow(np.linalg.norm(grid["fields"].reshape(*grid["fields"].shape[:2], -1, 2), axis=-1).max(-1),
-                 origin="lower", aspect="auto",
-                 extent=[grid["alpha_deg"][0], grid["alpha_deg"][-1], grid["d_m"][0], grid["d_m"][-1]])
-    ax[2].set(xlabel="alpha (deg)", ylabel="d (m)", title="largest marker displacement (mm)")
+    im = ax[2].imshow(np.linalg.norm(grid["fields"].reshape(*grid["fields"].shape[:2], -1, 2), axis=-1).max(-1),
+                      origin="lower", aspect="auto",
+                      extent=[grid["alpha_deg"][0], grid["alpha_deg"][-1], grid["d_m"][0], grid["d_m"][-1]])
+    fig.colorbar(im, ax=ax[2], label="mm")
+    ax[2].set(xlabel="alpha (deg)", ylabel="d (m)", title="largest marker displacement at rest")
+    noisy = res["_data"]["noisy_train"]
+    t = 0.2 * np.arange(1, 151)
+    ax[3].step(t, 1e3 * noisy["action"][0, :150, 0], "--", where="post", label="commanded")
+    ax[3].step(t, 1e3 * noisy["applied"][0, :150, 0], "-", where="post", label="executed")
+    for k in np.flatnonzero(noisy["bounded"][0, :150]):
+        ax[3].axvspan(t[k] - 0.2, t[k], color="0.85", lw=0)
+    ax[3].set(xlabel="t (s)", ylabel="v_x (mm/s)", title="noisy episode (grey: a bound acted)")
+    ax[3].legend()
     fig.tight_layout()
     fig.savefig(out / "realism_field.png", dpi=120)
     plt.close(fig)
@@ -239,11 +322,7 @@ def _plots(res: dict, out: Path) -> None:
     train = res["_data"]["train"]
     x_tr, y_tr, x_te, y_te = decode_split(train, test)
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.8))
-    mu_x, mu_y = x_tr.mean(0), y_tr.mean(0)
-    xc = x_tr - mu_x
-    gram = xc.T @ xc
-    w = np.linalg.solve(gram + 1e-4 * np.trace(gram) / gram.shape[0] * np.eye(gram.shape[0]), xc.T @ (y_tr - mu_y))
-    lin = (x_te - mu_x) @ w + mu_y
+    lin = ridge_predict(x_tr, y_tr, x_te, groups=episode_groups(train))
     idx = torch.cdist(torch.as_tensor(x_te), torch.as_tensor(x_tr)).topk(5, largest=False).indices.numpy()
     knn = y_tr[idx].mean(1)
     for i, (name, scale) in enumerate((("d (m)", 1.0), ("alpha (deg)", 180 / math.pi))):
@@ -277,6 +356,8 @@ def main(argv: list[str] | None = None) -> None:
          "components": [round(float(v), 6) for v in res["pca"][:4]], "goal": "< 0.99"},
         *({"figure": f"decode_r2_{name}", "d": round(float(r2[0]), 4), "alpha": round(float(r2[1]), 4),
            "unit": "R^2 on held-out episodes, noise-free"} for name, r2 in res["decode"].items()),
+        *({"figure": f"decode_r2_{name}_noisy", "d": round(float(r2[0]), 4), "alpha": round(float(r2[1]), 4),
+           "unit": "R^2 on held-out episodes, default noise"} for name, r2 in res["decode_noisy"].items()),
         {"figure": "knn_r2_noisy", "d": round(float(res["knn_noisy"][0]), 4),
          "alpha": round(float(res["knn_noisy"][1]), 4), "tension": round(float(res["knn_noisy"][2]), 4),
          "unit": "R^2 on held-out episodes, default noise", "goal": ">= 0.9"},

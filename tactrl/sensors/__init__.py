@@ -2,8 +2,8 @@
 
 from .biotac import APICAL_TUFT, BioTacModel, BioTacParams, BioTacReading, FingertipContacts
 from .markers import MARKER_YZ_KEY, binder_displacement_mm
-from .gelsight import GelSightModel, GelSightParams, coulomb_slip, marker_grid_mm
+from .gelsight import ContactPatch, GelSightModel, GelSightParams, coulomb_slip, marker_grid_mm
 
-__all__ = ["APICAL_TUFT", "BioTacModel", "BioTacParams", "BioTacReading", "FingertipContacts",
+__all__ = ["APICAL_TUFT", "BioTacModel", "BioTacParams", "BioTacReading", "ContactPatch", "FingertipContacts",
            "GelSightModel", "GelSightParams", "MARKER_YZ_KEY", "binder_displacement_mm", "coulomb_slip",
            "marker_grid_mm"]
