@@ -141,6 +141,147 @@ class FlipDemosRecipeConfig:
     flip: FlipDemosConfig = field(default_factory=FlipDemosConfig)
 
 
+# ---- models ----
+@dataclass
+class RSSMConfig:
+    """``conf/world_model/rssm.yaml``: :class:`tactrl.models.RSSMWorldModel` and its training (§3.3.4.2, §3.4.4)."""
+
+    kind: str = "rssm"
+    obs_dim: int = 260  # §3.4.3: 130 markers x 2
+    action_dim: int = 2  # planar gripper velocity
+    latent_dim: int = 2  # §3.4.3: x_t in R^2
+    belief_dim: int = 8  # §3.4.4: deterministic latent h of size 8
+    hidden_dim: int = 64  # prior/posterior projection width (not given in the text)
+    encoder_cells: list[int] = field(default_factory=lambda: [512, 256, 128])  # as table 3.1; last = embedding
+    decoder_cells: list[int] = field(default_factory=lambda: [128, 256, 512])  # as table 3.2, on [x, h]
+    scale_lb: float = 0.01  # std floor of prior and posterior (raw latent units)
+    free_nats: float = 0.0  # eq. 3.29 has none
+    kl_weight: float = 1.0  # eq. 3.29
+    obs_std: str = "learned"  # "learned" (one std per dimension) or a fixed std, e.g. "1.0"
+    latent_norm: str = "isotropic"  # §3.4.5 normalisation: isotropic | per_dim
+    epochs: int = 26  # §3.4.4: the RSSM was trained for 26 epochs
+    lr: float = 5e-4  # §3.4.4
+    batch_size: int = 32  # 50-step sequences per batch (not given in the text)
+    val_every: int = 2  # §3.4.3-3.4.4: validation every 2 epochs
+    grad_clip: float | None = 100.0  # max gradient norm (Dreamer's value)
+    batches_per_epoch: int | None = None  # None: one pass over the training windows' count
+
+
+@dataclass
+class StaticModelConfig:
+    """``conf/world_model/static.yaml``: :class:`tactrl.models.StaticVAESVGP` and its training (§3.3.4.1, §3.4.3)."""
+
+    kind: str = "static"
+    obs_dim: int = 260  # §3.4.3
+    action_dim: int = 2
+    latent_dim: int = 2  # §3.4.3
+    encoder_cells: list[int] = field(default_factory=lambda: [512, 256, 128])  # table 3.1 (typos read as 260->512->256->128)
+    decoder_cells: list[int] = field(default_factory=lambda: [128, 256, 512])  # table 3.2 (2->128->256->512->260)
+    num_inducing: int = 300  # §3.4.3: 300 inducing points
+    noise_floor: float = 1e-6  # GP noise variance floor (raw latent units^2)
+    obs_std: str = "learned"
+    latent_norm: str = "isotropic"
+    epochs: int = 30  # §3.4.3
+    lr: float = 5e-4  # §3.4.3: networks
+    lr_gp: float = 1e-3  # §3.4.3: GP hyperparameters
+    batch_size: int = 256  # transition pairs per batch (not given in the text)
+    val_every: int = 2  # §3.4.3
+    grad_clip: float | None = 100.0
+    batches_per_epoch: int | None = None  # None: one pass over the training pairs
+
+
+@dataclass
+class LatentGPConfig:
+    """``conf/latent_gp/svgp.yaml``: :class:`tactrl.models.LatentSVGP` on the world model's latents (§3.3.1.1, §3.4.4)."""
+
+    num_inducing: int = 100  # §3.4.4: 100 inducing points
+    lr: float = 5e-3  # §3.4.4
+    epochs: int = 40  # §3.4.4
+    val_every: int = 2  # §3.4.4
+    batch_size: int = 512  # transitions per batch (not given in the text)
+    predicts_increment: bool = True  # GP output x_{t+1} - x_t (else x_{t+1})
+    noise_floor: float = 1e-6  # noise variance floor, normalised latent units^2
+    stride: int | None = None  # frames between training windows (None: the window, non-overlapping)
+    augmented: bool = True  # train on the world model's latents of the augmented training split
+    batches_per_epoch: int | None = None
+
+
+@dataclass
+class AugmentConfig:
+    """§3.4.2 augmentation of the training split."""
+
+    reverse: bool = True  # add time-reversed copies (actions negated, see tactrl/models/_data.py)
+    noise: bool = True  # add noise-injected copies
+    noise_std_mm: float | None = None  # per-marker noise std; None: estimated from the data
+
+
+@dataclass
+class ModelDataConfig:
+    """Where a world model's data come from, and how they are split and windowed."""
+
+    buffer: str | None = None  # <collect run>/buffer (tactrl.data.load_sequence_buffer)
+    recordings: str | None = None  # <collect run>/recordings (tactrl.record.McapDataset)
+    window: int = 50  # §3.4.2: sequences of 50 datapoints
+    val_fraction: float = 0.2  # §3.4.2: ~40k of ~220k pairs for validation; split by episode
+    split_seed: int = 0  # the split is shared by every seed and model, so comparisons see the same data
+    action_key: str = "action"  # the commanded velocity (safety/applied_action: what was executed)
+    max_episodes: int | None = None  # use only the first N episodes (sized-down runs)
+    val_sequences: int = 1000  # validation windows evaluated every val_every epochs
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+
+@dataclass
+class EvalConfig:
+    """§3.4.5 comparison metric on the validation split."""
+
+    windows: list[int] = field(default_factory=lambda: [30, 40, 50])  # §3.4.5: prediction windows
+    sequences: int = 50_000  # §3.4.5: 50k sequences (all distinct windows if fewer exist)
+    seed: int = 0  # which validation windows; shared by seeds and models
+
+
+@dataclass
+class ModelPlotsConfig:
+    """Plots of a world-model run (figs. 3.5-3.10)."""
+
+    enabled: bool = True
+    fields: int = 9  # marker fields drawn per sequence (fig. 3.6: 1.25 s apart over 10 s)
+    gp_samples: int = 20  # §3.4.3: 20 samples from the GP predictive distribution, shaded
+    trajectories: int = 40  # latent trajectories drawn in the latent-space plot
+
+
+@dataclass
+class TrainWorldModelRecipeConfig:
+    """``conf/train_world_model.yaml`` (and ``conf/compare_world_models.yaml``)."""
+
+    seed: int = 0
+    resume: bool = False  # continue the run in this folder (hydra.run.dir=...) where it stopped
+    threads: int | None = 1  # torch intra-op threads (1: best on a shared 2-core machine; None: torch's default)
+    progress: bool = True
+    data: ModelDataConfig = field(default_factory=ModelDataConfig)
+    world_model: Any = MISSING
+    latent_gp: LatentGPConfig = field(default_factory=LatentGPConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    plots: ModelPlotsConfig = field(default_factory=ModelPlotsConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+
+
+@dataclass
+class TrainLatentGPRecipeConfig:
+    """``conf/train_latent_gp.yaml``: a latent SVGP on a trained world model's latents."""
+
+    checkpoint: str = MISSING  # a train_world_model run folder
+    seed: int = 0
+    resume: bool = False
+    threads: int | None = 1
+    progress: bool = True
+    buffer: str | None = None  # data moved? the world model run's data.buffer otherwise
+    recordings: str | None = None  # or its data.recordings
+    latent_gp: LatentGPConfig = field(default_factory=LatentGPConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    plots: ModelPlotsConfig = field(default_factory=ModelPlotsConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+
+
 _REGISTERED = False
 
 
@@ -157,6 +298,12 @@ def register_configs() -> ConfigStore:
         cs.store(group="env", name="page_flip_schema", node=PageFlipEnvConfig)
         cs.store(name="flip_demos_schema", node=FlipDemosRecipeConfig)
         cs.store(name="replay_schema", node=ReplayRecipeConfig)
+        # ---- models ----
+        cs.store(group="world_model", name="rssm_schema", node=RSSMConfig)
+        cs.store(group="world_model", name="static_schema", node=StaticModelConfig)
+        cs.store(group="latent_gp", name="svgp_schema", node=LatentGPConfig)
+        cs.store(name="train_world_model_schema", node=TrainWorldModelRecipeConfig)
+        cs.store(name="train_latent_gp_schema", node=TrainLatentGPRecipeConfig)
         _REGISTERED = True
     return cs
 
@@ -173,4 +320,14 @@ __all__ = [
     "RecorderConfig",
     "ReplayRecipeConfig",
     "register_configs",
+    # ---- models ----
+    "AugmentConfig",
+    "EvalConfig",
+    "LatentGPConfig",
+    "ModelDataConfig",
+    "ModelPlotsConfig",
+    "RSSMConfig",
+    "StaticModelConfig",
+    "TrainLatentGPRecipeConfig",
+    "TrainWorldModelRecipeConfig",
 ]

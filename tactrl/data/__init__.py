@@ -10,3 +10,8 @@ __all__ = ["TRAJ_KEY", "CollectStats", "collect_episodes", "collect_run", "load_
            "open_recorder_hooks", "save_buffer", "sequence_buffer",
            "channel_stats", "rebuild_buffer", "replay_run", "rerun_episode", "rerun_recordings"]
 __all__ += ["flip_demos_run", "flip_metrics", "flip_traces", "rollout_demo", "run_family"]
+from ._world_models import (CompareWorldModels, compare_world_model_runs, load_model_frames, train_latent_gp_run,
+                            train_world_model_run)
+
+__all__ += ["CompareWorldModels", "compare_world_model_runs", "load_model_frames", "train_latent_gp_run",
+            "train_world_model_run"]
