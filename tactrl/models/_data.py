@@ -249,14 +249,14 @@ class EpisodeFrames:
         return EpisodeFrames(frames, self.starts.clone(), self.lengths.clone())
 
     def augmented(self, reverse: bool, noise_std: torch.Tensor | None, seed: int) -> EpisodeFrames:
-        """§3.4.2: the episodes, plus reversed copies, plus noise-injected copies of both."""
+        """§3.4.2: the episodes, plus their reversed copies, plus noise-injected copies of the originals
+        (up to 3x the data; ``seed`` draws the noise)."""
         parts = [self]
         if reverse:
             parts.append(self.reversed())
         if noise_std is not None:
-            g = torch.Generator().manual_seed(int(seed) + 7919)
-            parts += [p.noisy(noise_std, g) for p in list(parts)]
-        return EpisodeFrames.cat(parts) if len(parts) > 1 else EpisodeFrames.cat([self])
+            parts.append(self.noisy(noise_std, torch.Generator().manual_seed(int(seed) + 7919)))
+        return EpisodeFrames.cat(parts)
 
     # ---- sampling -----------------------------------------------------------------------------------------
     def sequence_buffer(self, window: int, batch_sequences: int) -> TensorDictReplayBuffer:
