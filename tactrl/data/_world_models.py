@@ -104,22 +104,18 @@ def check_data_config(data: dict, eval_cfg: dict) -> None:
 def load_model_frames(data: dict, obs_dim: int, action_dim: int) -> tuple[EpisodeFrames, dict[str, Any]]:
     """Frames of ``data.buffer`` (a collect buffer) or ``data.recordings`` (MCAP recordings via McapDataset),
     checked against the model's sizes and the window length (:class:`ModelError` naming the key)."""
-    if data.get("buffer") is not None:
-        path = Path(data["buffer"])
-        if not path.exists():
-            raise ModelError(f"{path} does not exist", key="data.buffer")
+    key = "buffer" if data.get("buffer") is not None else "recordings"
+    path = Path(data[key])
+    if not path.exists():
+        raise ModelError(f"{path} does not exist", key=f"data.{key}")
+    if key == "buffer":
         rows = load_sequence_buffer(path)[:]
-        source = {"buffer": str(path.resolve())}
-        name = f"data.buffer={path}"
     else:
         from ..record import McapDataset
 
-        path = Path(data["recordings"])
-        if not path.exists():
-            raise ModelError(f"{path} does not exist", key="data.recordings")
         rows = McapDataset(path)[:]
-        source = {"recordings": str(path.resolve())}
-        name = f"data.recordings={path}"
+    source = {key: str(path.resolve())}
+    name = f"data.{key}={path}"
     action_key = data.get("action_key", "action")
     frames = EpisodeFrames.from_transitions(rows, action_key=tuple(action_key.split("/")) if "/" in action_key
                                             else action_key, obs_dim=obs_dim, action_dim=action_dim, source=name)

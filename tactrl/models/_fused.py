@@ -44,6 +44,8 @@ class FusedRSSMFilter:
         self.b_hh = rnn.bias_hh.detach().float().numpy().copy()
         (self.w_p1, self.b_p1), (self.w_p2, self.b_p2) = _linears(model.posterior.obs_rnn_to_post_projector)
         self.scale_lb = float(model.posterior.obs_rnn_to_post_projector[-1].scale_lb)
+        self.latent_shift = model.latent_shift.float().numpy().copy()
+        self.inv_latent_scale = 1.0 / model.latent_scale.float().numpy()
         self.n_h = int(model.belief_dim)
         self.n_x = int(model.latent_dim)
 
@@ -65,3 +67,8 @@ class FusedRSSMFilter:
         mean = q[: self.n_x]
         std = np.maximum(np.logaddexp(0.0, q[self.n_x:]), self.scale_lb)
         return h_new, mean, std
+
+    def normalized(self, mean: np.ndarray, std: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Normalised latent mean ``[n_x]`` and diagonal covariance ``[n_x, n_x]`` (float32)."""
+        z = ((mean - self.latent_shift) * self.inv_latent_scale).astype(np.float32)
+        return z, np.diag(((std * self.inv_latent_scale) ** 2).astype(np.float32))

@@ -119,7 +119,8 @@ def fit_world_model(model: WorldModelBase, train: EpisodeFrames, val: EpisodeFra
         n_pairs = int(pairs.numel())
         n_batches = batches_per_epoch or max(1, math.ceil(n_pairs / batch_size))
         sample = pairs[torch.randperm(n_pairs)[: max(4 * model.num_inducing, 2048)]]  # (a resume overwrites it)
-        model.init_gp(aug.frames.get("observation")[sample], aug.frames.get("action")[sample + 1])
+        obs = aug.frames.get("observation")
+        model.init_gp(obs[sample], obs[sample + 1], aug.frames.get("action")[sample + 1])
 
         def batches(epoch: int):
             perm = torch.randperm(n_pairs)
@@ -195,6 +196,7 @@ def fit_latent_gp(model: WorldModelBase, train: EpisodeFrames, val: EpisodeFrame
                     noise_floor=noise_floor, inducing_init=((xu[pick] - shift) / scale).float()).double()
     gp.set_input_normalization(shift, scale)
     targets = gp.targets(x, x_next)
+    gp.init_hyperparameters(gp.gp_inputs(x, u), targets)
     mll = gpytorch.mlls.VariationalELBO(gp.likelihood, gp.model, num_data=n)
     n_batches = batches_per_epoch or max(1, math.ceil(n / batch_size))
 

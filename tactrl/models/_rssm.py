@@ -172,32 +172,49 @@ class RSSMWorldModel(WorldModelBase):
         """One control step: ``(state, mean [..., n_x], cov [..., n_x, n_x])`` after seeing ``observation``
         ``[..., 260]`` (mm), ``prev_action`` ``[..., 2]`` (m/s) being the action applied before it.
 
-        Equal to one step of :meth:`filter` (tested). Unbatched calls run a fused numpy path
+        Equal to one step of :meth:`filter` (tested). Unbatched calls in eval mode run a fused numpy path
         (:class:`~tactrl.models._fused.FusedRSSMFilter`), rebuilt when the parameters change.
         """
+        if not self.training and np.ndim(observation) == 1:
+            o = np.asarray(observation, dtype=np.float32)
+            pa = np.asarray(prev_action, dtype=np.float32)
+            if o.shape[-1] != self.obs_dim or pa.shape[-1] != self.action_dim or not (
+                    np.isfinite(o).all() and np.isfinite(pa).all()):
+                self.check_step_inputs(torch.as_tensor(o), torch.as_tensor(pa))  # raises, naming the problem
+            fused = self.fused_filter()
+            h, x, std = fused.step(state.get("belief").numpy(), state.get("state").numpy(), o, pa)
+            z, cov = fused.normalized(x, std)
+            new = TensorDict({"belief": torch.from_numpy(h), "state": torch.from_numpy(x)}, batch_size=())
+            return new, torch.from_numpy(z), torch.from_numpy(cov)
         observation = torch.as_tensor(observation, dtype=torch.float32)
         prev_action = torch.as_tensor(prev_action, dtype=torch.float32)
         self.check_step_inputs(observation, prev_action)
-        if observation.ndim == 1 and not self.training:
-            fused = self.fused_filter()
-            h, x, s = fused.step(state.get("belief").numpy(), state.get("state").numpy(), observation.numpy(),
-                                 prev_action.numpy())
-            h, x, s = (torch.from_numpy(np.asarray(v, dtype=np.float32)) for v in (h, x, s))
-        else:
-            emb = self.embed(observation)
-            h, x, s = self._step(state.get("state"), state.get("belief"), prev_action / self.action_scale, emb)
+        h, x, s = self._step(state.get("state"), state.get("belief"), prev_action / self.action_scale,
+                             self.embed(observation))
         new = TensorDict({"belief": h, "state": x}, batch_size=state.batch_size)
         return new, self.normalize(x), torch.diag_embed((s / self.latent_scale).pow(2))
 
     def fused_filter(self):
-        """The numpy batch-1 filter step built from the current parameters (cached)."""
+        """The numpy batch-1 filter step built from the current parameters (cached; rebuilt when any parameter
+        or buffer changes in place, or after ``to``/``double``/``load_state_dict``)."""
         from ._fused import FusedRSSMFilter
 
-        key = tuple((p.data_ptr(), p._version) for p in self.parameters())  # noqa: SLF001 - invalidation
-        key += tuple((b.data_ptr(), b._version) for b in self.buffers())  # noqa: SLF001
-        if self._fused is None or self._fused[0] != key:
-            self._fused = (key, FusedRSSMFilter(self))
-        return self._fused[1]
+        if self._fused is not None:
+            tensors, versions, fused = self._fused
+            if all(t._version == v for t, v in zip(tensors, versions)):  # noqa: SLF001 - in-place edits
+                return fused
+        tensors = list(self.parameters()) + list(self.buffers())
+        fused = FusedRSSMFilter(self)
+        self._fused = (tensors, [t._version for t in tensors], fused)  # noqa: SLF001
+        return fused
+
+    def _apply(self, fn, recurse=True):  # to(), double(), ...: tensors may be replaced
+        self._fused = None
+        return super()._apply(fn, recurse)
+
+    def load_state_dict(self, *args, **kwargs):
+        self._fused = None
+        return super().load_state_dict(*args, **kwargs)
 
     # ---- generation ---------------------------------------------------------------------------------------
     @torch.no_grad()

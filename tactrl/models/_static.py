@@ -91,10 +91,12 @@ class StaticVAESVGP(WorldModelBase):
         return features
 
     @torch.no_grad()
-    def init_gp(self, observation: torch.Tensor, action: torch.Tensor) -> None:
-        """Set the GP's action scaling and put its inducing inputs on encoded frames ``[N, obs_dim]``, actions
-        ``[N, action_dim]`` (a random subset of at least ``num_inducing`` rows)."""
-        mu, _ = self.encode(observation)
+    def init_gp(self, observation: torch.Tensor, observation_next: torch.Tensor, action: torch.Tensor) -> None:
+        """Start the transition GP on encoded transitions o_k -> o_{k+1} under u_k (``[N, obs_dim]`` twice,
+        ``[N, action_dim]``; N >= a few hundred): the action scaling of its input map, inducing inputs on a
+        random subset, and data-driven hyperparameters (:meth:`LatentSVGP.init_hyperparameters`)."""
+        mu, sd = self.encode(observation)
+        mu_next, sd_next = self.encode(observation_next)
         shift = torch.zeros(self.latent_dim + self.action_dim, dtype=torch.float64)
         scale = torch.cat([torch.ones(self.latent_dim, dtype=torch.float64), self.action_scale.double()])
         self.gp.set_input_normalization(shift, scale)
@@ -105,6 +107,9 @@ class StaticVAESVGP(WorldModelBase):
         base = self.gp.model.variational_strategy.base_variational_strategy
         pts = z[idx] + 1e-3 * torch.randn_like(z[idx])
         base.inducing_points.copy_(pts.unsqueeze(0).expand_as(base.inducing_points))
+        # the GP is trained on encoder *samples*: start its noise from sampled increments, not from the means
+        self.gp.init_hyperparameters(z, self.gp.targets(mu + sd * torch.randn_like(sd),
+                                                        mu_next + sd_next * torch.randn_like(sd_next)))
 
     # ---- training -----------------------------------------------------------------------------------------
     def elbo_terms(self, pairs: TensorDictBase, num_data: int) -> dict[str, torch.Tensor]:

@@ -120,6 +120,21 @@ class LatentSVGP(nn.Module):
         self.input_shift.copy_(shift)
         self.input_scale.copy_(scale)
 
+    @torch.no_grad()
+    def init_hyperparameters(self, z: torch.Tensor, targets: torch.Tensor, noise_fraction: float = 0.05) -> None:
+        """Data-driven start: per task, outputscale = Var[target], noise = ``noise_fraction`` Var[target]
+        (>= the floor), constant mean = E[target]; ARD lengthscales = the std of each GP input ``z`` ``[N, D]``.
+        (gpytorch's defaults, ~0.69 each, are far from latent increments of a few hundredths and take
+        thousands of steps to unlearn.)"""
+        y = targets.to(self.dtype)
+        var = y.var(0).clamp_min(10 * self.noise_floor)
+        self.model.covar_module.outputscale = var
+        self.model.mean_module.constant.copy_(y.mean(0).reshape(self.model.mean_module.constant.shape))
+        self.likelihood.task_noises = (noise_fraction * var).clamp_min(self.noise_floor * 1.01)
+        ls = z.to(self.dtype).std(0).clamp_min(1e-3)
+        self.model.covar_module.base_kernel.lengthscale = ls.expand(self.n_x, 1, -1).clone()
+        self._cache = None
+
     @property
     def dtype(self) -> torch.dtype:
         return self.model.variational_strategy.base_variational_strategy.inducing_points.dtype

@@ -1,0 +1,128 @@
+"""recipes/train_world_model.py, train_latent_gp.py, compare_world_models.py on tiny cable-world data."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+
+from tactrl.config import register_configs
+from tactrl.data import collect_run, train_latent_gp_run, train_world_model_run
+from tactrl.models import CheckpointMismatchError, LatentSVGP, ModelError, load_latent_gp, load_world_model
+
+from .conftest import ROOT
+
+CONF = str(ROOT / "conf")
+# tiny sizes common to both models (a sweep over model=rssm,static takes only shared keys)
+TINY = ["data.window=20", "world_model.epochs=2", "world_model.batch_size=4", "world_model.batches_per_epoch=2",
+        "world_model.encoder_cells=[32,16]", "world_model.decoder_cells=[16,32]", "latent_gp.epochs=2",
+        "latent_gp.num_inducing=16", "latent_gp.batches_per_epoch=2", "eval.windows=[10,20]", "eval.sequences=40",
+        "data.val_sequences=10", "progress=false"]
+
+
+def _cfg(name: str, overrides: list[str]):
+    register_configs()
+    with initialize_config_dir(config_dir=CONF, version_base="1.3"):
+        return compose(config_name=name, overrides=overrides)
+
+
+@pytest.fixture(scope="module")
+def cable_run(tmp_path_factory) -> Path:
+    """A collect run of 3 cable-world episodes of 60 steps (buffer + MCAP recording)."""
+    out = tmp_path_factory.mktemp("collect")
+    collect_run(_cfg("collect", ["collect.rollouts=3", "env.world.episode_steps=60", "collect.progress=false",
+                                 "collect.plot_fields=0"]), out)
+    return out
+
+
+def test_train_world_model_then_latent_gp_write_complete_run_folders(recipe, tmp_path, cable_run):
+    run = tmp_path / "rssm"
+    proc = recipe("train_world_model", "model=rssm", f"data.buffer={cable_run / 'buffer'}", *TINY,
+                  f"hydra.run.dir={run}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    for f in ("checkpoints/world_model.pt", "checkpoints/latent_gp.pt", "checkpoints/world_model_train.pt",
+              "checkpoints/latent_gp_train.pt", "validation_errors.pt", ".hydra/config.yaml"):
+        assert (run / f).is_file(), f
+    assert list((run / "metrics").rglob("*.csv")), "metrics/ holds the TorchRL CSV logger's scalars"
+    for plot in ("learning_curves.png", "learning_curves_rssm.png", "latent_space.png", "field_reconstruction.png",
+                 "open_loop_errors.png"):
+        assert (run / "plots" / plot).stat().st_size > 10_000, plot
+    summary = json.loads((run / "summary.json").read_text())
+    assert summary["model"] == "rssm" and set(summary["validation"]) == {"10", "20"}
+    for w in ("10", "20"):
+        assert {"median", "mean", "hold_median"} <= set(summary["validation"][w])
+        assert summary["validation"][w]["median"] > 0
+    model = load_world_model(run)
+    gp = load_latent_gp(run, world_model=model)
+    assert isinstance(gp, LatentSVGP) and gp.dtype == torch.float64
+    # train_latent_gp on that run (in-process: the same job the recipe calls)
+    gp_run = tmp_path / "gp"
+    s2 = train_latent_gp_run(_cfg("train_latent_gp", [f"checkpoint={run}", "latent_gp.epochs=2",
+                                                      "latent_gp.num_inducing=8", "eval.windows=[10,20]",
+                                                      "eval.sequences=40", "progress=false", "seed=1"]), gp_run)
+    assert set(s2["validation"]) == {"10", "20"} and s2["world_model_run"] == str(run.resolve())
+    gp2 = load_latent_gp(gp_run, world_model=model)
+    assert gp2.num_inducing == 8 and gp2.provenance["world_model"]["run"] == str(run)
+
+
+def test_compare_recipe_runs_end_to_end(recipe, tmp_path, cable_run):
+    sweep = tmp_path / "sweep"
+    proc = recipe("compare_world_models", "-m", f"data.buffer={cable_run / 'buffer'}", *TINY, "seed=0",
+                  "plots.enabled=false", "hydra/launcher=basic", f"hydra.sweep.dir={sweep}")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    summary = json.loads((sweep / "summary.json").read_text())
+    assert set(summary["validation"]) == {"rssm", "static"}
+    for model in ("rssm", "static"):
+        assert set(summary["validation"][model]) == {"10", "20"}
+        assert summary["per_seed"][model].keys() == {"0"}
+    assert (sweep / "plots" / "fig3_11_open_loop_errors.png").stat().st_size > 10_000
+    assert (sweep / "plots" / "learning_curves_static.png").is_file()
+
+
+def test_static_model_trains_from_recordings_and_resumes(tmp_path, cable_run):
+    run = tmp_path / "static"
+    over = ["model=static", f"data.recordings={cable_run / 'recordings'}", *TINY, "world_model.num_inducing=16",
+            "plots.enabled=false"]
+    s1 = train_world_model_run(_cfg("train_world_model", over), run)
+    assert s1["model"] == "static" and s1["data"]["episodes"] == 3
+    with pytest.raises(FileExistsError, match="resume=true"):
+        train_world_model_run(_cfg("train_world_model", over), run)
+    s2 = train_world_model_run(_cfg("train_world_model", over + ["resume=true", "world_model.epochs=3"]), run)
+    assert s2["world_model"]["resumed_from_epoch"] == 2 and s2["world_model"]["epochs"] == 3
+    # a resume from this run's checkpoint with the other model fails naming the mismatch
+    with pytest.raises(CheckpointMismatchError, match="kind"):
+        train_world_model_run(_cfg("train_world_model", ["model=rssm", f"data.recordings={cable_run / 'recordings'}",
+                                                         *TINY, "resume=true", "plots.enabled=false"]), run)
+
+
+@pytest.mark.parametrize("override,key", [
+    ("world_model.lr=-1", "world_model.lr"), ("data.val_fraction=1.5", "data.val_fraction"),
+    ("latent_gp.num_inducing=0", "latent_gp.num_inducing"), ("world_model.latent_norm=cubic", "world_model.latent_norm"),
+    ("eval.windows=[1]", "eval.windows"),
+])
+def test_when_a_config_value_is_out_of_range_expect_error_naming_the_key(tmp_path, cable_run, override, key):
+    cfg = _cfg("train_world_model", [f"data.buffer={cable_run / 'buffer'}", *TINY, override])
+    with pytest.raises(ModelError, match=key.replace(".", r"\.")):
+        train_world_model_run(cfg, tmp_path / "run")
+    assert not (tmp_path / "run" / "summary.json").exists()
+
+
+def test_when_no_data_is_given_expect_error_naming_the_key(tmp_path):
+    with pytest.raises(ModelError, match=r"data\.buffer"):
+        train_world_model_run(_cfg("train_world_model", TINY), tmp_path / "run")
+
+
+def test_when_the_buffer_is_shorter_than_a_window_expect_error_naming_window_and_length(tmp_path, cable_run):
+    cfg = _cfg("train_world_model", [f"data.buffer={cable_run / 'buffer'}", *TINY, "data.window=100"])
+    with pytest.raises(ModelError, match=r"data\.window.*61 frames \(60 steps\).*window of 100 frames"):
+        train_world_model_run(cfg, tmp_path / "run")
+
+
+def test_when_a_key_is_misspelt_expect_failure_at_start_naming_it():
+    with pytest.raises(Exception, match="epocs"):
+        _cfg("train_world_model", ["world_model.epocs=3"])
+    with pytest.raises(Exception, match="num_inducing"):  # a static-only key on the RSSM
+        _cfg("train_world_model", ["model=rssm", "world_model.num_inducing=3"])
