@@ -158,6 +158,7 @@ class RSSMConfig:
     free_nats: float = 0.0  # eq. 3.29 has none
     kl_weight: float = 1.0  # eq. 3.29
     obs_std: str = "learned"  # "learned" (one std per dimension) or a fixed std, e.g. "1.0"
+    obs_std_init: str = "noise"  # learned std's start: "noise" (estimated sensor noise) or a std, e.g. "1.0"
     latent_norm: str = "isotropic"  # §3.4.5 normalisation: isotropic | per_dim
     epochs: int = 26  # §3.4.4: the RSSM was trained for 26 epochs
     lr: float = 5e-4  # §3.4.4
@@ -180,6 +181,7 @@ class StaticModelConfig:
     num_inducing: int = 300  # §3.4.3: 300 inducing points
     noise_floor: float = 1e-6  # GP noise variance floor (raw latent units^2)
     obs_std: str = "learned"
+    obs_std_init: str = "noise"
     latent_norm: str = "isotropic"
     epochs: int = 30  # §3.4.3
     lr: float = 5e-4  # §3.4.3: networks

@@ -32,7 +32,7 @@ log = logging.getLogger(__name__)
 WM_TRAIN = "world_model_train.pt"
 GP_TRAIN = "latent_gp_train.pt"
 ERRORS_FILE = "validation_errors.pt"
-TRAIN_KEYS = ("epochs", "lr", "lr_gp", "batch_size", "val_every", "grad_clip", "batches_per_epoch")
+TRAIN_KEYS = ("epochs", "lr", "lr_gp", "batch_size", "val_every", "grad_clip", "batches_per_epoch", "obs_std_init")
 
 
 # ---- config checks ----------------------------------------------------------------------------------------------
@@ -57,6 +57,12 @@ def check_world_model_config(wm: dict) -> None:
              f"must be >= 1 or null, got {wm.get('batches_per_epoch')}")
     _require(wm["latent_norm"] in ("isotropic", "per_dim"), "world_model.latent_norm",
              f"must be isotropic or per_dim, got {wm['latent_norm']!r}")
+    if wm["obs_std_init"] != "noise":
+        try:
+            ok = float(wm["obs_std_init"]) > 0
+        except ValueError:
+            ok = False
+        _require(ok, "world_model.obs_std_init", f"must be 'noise' or a positive number, got {wm['obs_std_init']!r}")
     if wm["obs_std"] != "learned":
         try:
             ok = float(wm["obs_std"]) > 0
@@ -183,6 +189,7 @@ def train_world_model_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any
         model, train, val, window=window, epochs=int(wm["epochs"]), lr=float(wm["lr"]), lr_gp=wm.get("lr_gp"),
         batch_size=int(wm["batch_size"]), val_every=int(wm["val_every"]), val_sequences=int(data["val_sequences"]),
         grad_clip=wm.get("grad_clip"), batches_per_epoch=wm.get("batches_per_epoch"),
+        obs_std_init=wm["obs_std_init"] if wm["obs_std_init"] == "noise" else float(wm["obs_std_init"]),
         reverse=bool(data["augment"]["reverse"]), noise_std=noise, seed=seed, checkpoint=run.checkpoints / WM_TRAIN,
         fingerprint=fingerprint, logger=logger, progress=bool(c["progress"]), resume=bool(c["resume"]))
     model.provenance = {"run": str(run.root)}

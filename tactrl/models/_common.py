@@ -67,6 +67,15 @@ class WorldModelBase(nn.Module):
         self.obs_scale.copy_(obs_scale.reshape(self.obs_dim))
         self.action_scale.copy_(action_scale.reshape(self.action_dim))
 
+    @torch.no_grad()
+    def init_obs_std(self, noise_std: torch.Tensor, floor: float = 0.02) -> None:
+        """Start a learned observation std at the sensor noise ``[obs_dim]`` (mm), in standardised units and
+        floored at ``floor``: the std a perfect decoder would reach. (From 1, a unit std in standardised
+        units, Adam at lr 5e-4 needs thousands of steps to sharpen the likelihood; until then the
+        reconstruction barely constrains the encoder's uncertainty.) A fixed ``obs_std`` is left alone."""
+        if isinstance(self.log_obs_std, nn.Parameter):
+            self.log_obs_std.copy_(torch.log((noise_std.reshape(-1) / self.obs_scale).clamp_min(floor)))
+
     def standardize(self, obs: torch.Tensor) -> torch.Tensor:
         return (obs - self.obs_mean) / self.obs_scale
 

@@ -80,12 +80,14 @@ def fit_world_model(model: WorldModelBase, train: EpisodeFrames, val: EpisodeFra
                     epochs: int, lr: float, lr_gp: float | None = None, batch_size: int, val_every: int = 2,
                     val_sequences: int | None = 1000, grad_clip: float | None = 100.0,
                     batches_per_epoch: int | None = None, reverse: bool = True,
-                    noise_std: torch.Tensor | None = None, seed: int = 0, checkpoint: Path | None = None,
+                    noise_std: torch.Tensor | None = None, obs_std_init: str | float = "noise", seed: int = 0, checkpoint: Path | None = None,
                     fingerprint: Mapping[str, Any] | None = None, logger: Any | None = None, progress: bool = True,
                     resume: bool = False, on_epoch_end: Callable[[int, dict], None] | None = None) -> StageResult:
     """Train ``model`` (in place; it ends holding the best validation epoch's weights and the latent
     normalisation). ``batch_size``: windows (RSSM) or transition pairs (static) per batch; an epoch is one
-    pass's worth of them (``batches_per_epoch`` caps it). Returns the stage's history."""
+    pass's worth of them (``batches_per_epoch`` caps it). ``obs_std_init``: start of a learned observation std,
+    ``"noise"`` (the estimated sensor noise, :meth:`WorldModelBase.init_obs_std`) or a std in standardised
+    units. Returns the stage's history."""
     for data, name in ((train, "training"), (val, "validation")):
         data.require_window(window)
         if data.obs_dim != model.obs_dim:
@@ -95,6 +97,10 @@ def fit_world_model(model: WorldModelBase, train: EpisodeFrames, val: EpisodeFra
             raise ModelError(f"the {name} data has actions of size {data.action_dim}, the model expects "
                              f"action_dim={model.action_dim}", key="world_model.action_dim")
     model.set_data_stats(*observation_stats(train), action_scale(train))
+    if obs_std_init == "noise":
+        model.init_obs_std(estimate_noise_std(train))
+    else:
+        model.init_obs_std(torch.full((model.obs_dim,), float(obs_std_init)) * model.obs_scale, floor=1e-6)
     aug = train.augmented(reverse, noise_std, seed)
     val_starts = select_windows(val, window, val_sequences, seed=0)
     if isinstance(model, RSSMWorldModel):
@@ -133,7 +139,7 @@ def fit_world_model(model: WorldModelBase, train: EpisodeFrames, val: EpisodeFra
         def validate(epoch: int) -> dict[str, float]:
             with torch.no_grad():
                 terms = {k: float(v) for k, v in model.elbo_terms(val_pairs, num_data=n_pairs).items()}
-                fit_latent_normalization(model, train, window)
+                fit_latent_normalization(model, train, window, max_windows=300)  # a sample suffices here
                 z, a = model.window_latents(val, val_starts, window)
                 gp = model.latent_gp().eval()
                 terms["open_loop"] = float(open_loop_error(z, a, gp).mean())

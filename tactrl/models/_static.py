@@ -6,18 +6,24 @@ Legend (paper symbol -> code):
   sigma = exp(0.5 * Linear(.))) -> ``encoder`` + ``encode``;
 - decoder p(o | x) (table 3.2: 2 -> 128 -> 256 -> 512 -> 260) -> ``decoder`` (diagonal Gaussian, one learned std
   per dimension, standardised units);
-- p(x_{t+1} | x_t, u_t) -> ``gp``, a :class:`LatentSVGP` (300 inducing points, constant mean, §3.4.3) on
-  raw latents, predicting the increment x_{t+1} - x_t, in float64;
+- p(x_{t+1} | x_t, u_t) -> ``gp``, a :class:`LatentSVGP` (300 inducing points, constant mean, §3.4.3)
+  predicting the increment, in float64, on GP units x_g = (x - gp_shift) / gp_scale, where ``gp_shift``,
+  ``gp_scale`` ``[n_x]`` are running (detached) statistics of the encoder means; the transition density
+  carries the Jacobian, p(x_{t+1} | x_t, u_t) = p_GP(x_g,{t+1} | x_g,t, u_t) / prod(gp_scale), so eq. 3.24
+  is unchanged. Why: the ELBO is invariant to rescaling the latent space, so the encoder's latents drift in
+  scale during training, and GP hyperparameters learned at lr 1e-3 (softplus-parameterised, ~1e-3 nats per
+  step) lag thousands of steps behind that drift; in GP units the scale gauge is fixed;
 - ELBO of eq. 3.24 (per transition, to be maximised) = (I) + (II) + (III). ``elbo_terms`` returns the losses
   ``recon`` = −(I) (reconstruction NLL of o_{t+1} under a sample x_{t+1} ~ q(. | o_{t+1})), ``transition`` =
   −(II) (gpytorch's ``VariationalELBO`` of the GP on sampled (x_t, u_t) -> x_{t+1}: expected NLL plus the
   inducing KL per datum) and ``neg_entropy`` = −(III) = −H[q(x_{t+1} | o_{t+1})]; ``loss`` is their sum.
 
-How the terms move in training (tested on synthetic data): ``recon`` falls steeply (the 260-D term dominates
-the loss, as §3.4.3 expected); ``transition`` falls as the GP learns the latent flow; ``neg_entropy`` rises —
-the encoder grows more certain — but the sum (II) + (III) is invariant to a rescaling of the latent space
-(the GP density shrinks by the same log-factor as the entropy grows), so the encoder cannot win by shrinking
-its latents.
+How the terms move in training (tested on synthetic data): ``recon`` falls steeply and dominates the loss (the
+260-D term, as §3.4.3 expected); ``transition`` starts large — the fresh encoder's samples are noisy on the
+scale of the dynamics the GP starts from — and falls as the encoder sharpens and the GP learns the latent flow;
+``neg_entropy`` rises (the encoder grows more certain). The sum (II) + (III) is invariant to a rescaling of the
+latent space (the GP density shrinks by the same log-factor as the entropy grows), so the encoder cannot win by
+shrinking its latents.
 """
 
 from __future__ import annotations
@@ -64,6 +70,9 @@ class StaticVAESVGP(WorldModelBase):
         # it in float64, and a float32 GP would be trained under gpytorch's 1e-4 float32 jitter instead
         self.gp = LatentSVGP(latent_dim, action_dim, num_inducing, predicts_increment=True,
                              noise_floor=noise_floor).double()
+        self.register_buffer("gp_shift", torch.zeros(latent_dim))
+        self.register_buffer("gp_scale", torch.ones(latent_dim))
+        self.gp_momentum = 0.02  # running statistics: ~50 batches of memory
 
     def config(self) -> dict:
         return {"obs_dim": self.obs_dim, "action_dim": self.action_dim, "latent_dim": self.latent_dim,
@@ -95,8 +104,11 @@ class StaticVAESVGP(WorldModelBase):
         """Start the transition GP on encoded transitions o_k -> o_{k+1} under u_k (``[N, obs_dim]`` twice,
         ``[N, action_dim]``; N >= a few hundred): the action scaling of its input map, inducing inputs on a
         random subset, and data-driven hyperparameters (:meth:`LatentSVGP.init_hyperparameters`)."""
-        mu, sd = self.encode(observation)
-        mu_next, sd_next = self.encode(observation_next)
+        mu, _ = self.encode(observation)
+        mu_next, _ = self.encode(observation_next)
+        self.gp_shift.copy_(mu.mean(0))
+        self.gp_scale.copy_(mu.std(0).clamp_min(1e-6))
+        mu, mu_next = self.to_gp_units(mu), self.to_gp_units(mu_next)
         shift = torch.zeros(self.latent_dim + self.action_dim, dtype=torch.float64)
         scale = torch.cat([torch.ones(self.latent_dim, dtype=torch.float64), self.action_scale.double()])
         self.gp.set_input_normalization(shift, scale)
@@ -107,9 +119,19 @@ class StaticVAESVGP(WorldModelBase):
         base = self.gp.model.variational_strategy.base_variational_strategy
         pts = z[idx] + 1e-3 * torch.randn_like(z[idx])
         base.inducing_points.copy_(pts.unsqueeze(0).expand_as(base.inducing_points))
-        # the GP is trained on encoder *samples*: start its noise from sampled increments, not from the means
-        self.gp.init_hyperparameters(z, self.gp.targets(mu + sd * torch.randn_like(sd),
-                                                        mu_next + sd_next * torch.randn_like(sd_next)))
+        # hyperparameters from the encoder means' increments in GP units (unit latent spread): the scale the
+        # dynamics have once the encoder is sharp; its early, noisy samples make (II) large, which is the
+        # ELBO's push towards a confident encoder
+        self.gp.init_hyperparameters(z, self.gp.targets(mu, mu_next))
+
+    def to_gp_units(self, x: torch.Tensor) -> torch.Tensor:
+        return (x - self.gp_shift) / self.gp_scale
+
+    @torch.no_grad()
+    def _track_scale(self, mu: torch.Tensor) -> None:
+        m = self.gp_momentum
+        self.gp_shift.mul_(1 - m).add_(m * mu.mean(0))
+        self.gp_scale.mul_(1 - m).add_(m * mu.std(0).clamp_min(1e-6))
 
     # ---- training -----------------------------------------------------------------------------------------
     def elbo_terms(self, pairs: TensorDictBase, num_data: int) -> dict[str, torch.Tensor]:
@@ -123,9 +145,13 @@ class StaticVAESVGP(WorldModelBase):
         x_t = mu_t + sd_t * torch.randn_like(sd_t)
         x_n = mu_n + sd_n * torch.randn_like(sd_n)
         recon = self.obs_nll(self.standardize(o_n), self.decoder(x_n)).mean()
+        if self.training:
+            self._track_scale(mu_t.detach())
         elbo = gpytorch.mlls.VariationalELBO(self.gp.likelihood, self.gp.model, num_data=num_data)
-        f = self.gp(x_t, u_t)
-        transition = -elbo(f, self.gp.targets(x_t, x_n)).to(recon.dtype)
+        g_t = self.to_gp_units(x_t)
+        f = self.gp(g_t, u_t)
+        jacobian = torch.log(self.gp_scale).sum()  # -log p(x) = -log p_GP(x_g) + sum log gp_scale
+        transition = (-elbo(f, self.gp.targets(g_t, self.to_gp_units(x_n)))).to(recon.dtype) + jacobian
         entropy = (torch.log(sd_n).sum(-1) + 0.5 * self.latent_dim * math.log(2 * math.pi * math.e)).mean()
         loss = recon + transition - entropy
         return {"loss": loss, "recon": recon.detach(), "transition": transition.detach(),
@@ -160,5 +186,9 @@ class StaticVAESVGP(WorldModelBase):
         return self.destandardize(self.decoder(self.denormalize(z)))
 
     def latent_gp(self) -> LatentSVGP:
-        """The jointly trained transition GP re-expressed in normalised latent units (a new LatentSVGP)."""
-        return self.gp.reparameterized(self.latent_shift.double(), self.latent_scale.double())
+        """The jointly trained transition GP re-expressed in normalised latent units (a new LatentSVGP):
+        z = (x - latent_shift) / latent_scale and x_g = (x - gp_shift) / gp_scale give
+        z = (x_g - (latent_shift - gp_shift) / gp_scale) / (latent_scale / gp_scale)."""
+        s = self.gp_scale.double()
+        return self.gp.reparameterized((self.latent_shift.double() - self.gp_shift.double()) / s,
+                                       self.latent_scale.double() / s)

@@ -10,8 +10,9 @@ from tactrl.models import EpisodeFrames, StaticVAESVGP, fit_world_model, synthet
 
 
 def test_elbo_terms_move_the_documented_way():
-    """Documented in tactrl/models/_static.py: (I) the reconstruction NLL falls steeply and dominates,
-    (II) the GP transition NLL falls, (III) the negative entropy rises (the encoder grows more certain)."""
+    """Documented in tactrl/models/_static.py: (I) the reconstruction NLL falls steeply and dominates the loss,
+    (II) the GP transition NLL falls from its large start, (III) the negative entropy rises (the encoder grows
+    more certain)."""
     rows = synthetic_transitions(16, 50, obs_dim=260, seed=2)
     train, val = EpisodeFrames.from_transitions(rows).split(0.25, 0)
     torch.manual_seed(0)
@@ -20,8 +21,8 @@ def test_elbo_terms_move_the_documented_way():
                           batches_per_epoch=12, val_sequences=50, progress=False, noise_std=None)
     first, last = res.history[0], res.history[-1]
     assert last["train_recon"] < 0.8 * first["train_recon"]
-    assert abs(first["train_recon"]) > 10 * abs(first["train_transition"])  # (I) dominates the loss
-    assert last["train_transition"] < first["train_transition"]
+    assert abs(last["train_recon"]) > 10 * abs(last["train_transition"])  # (I) dominates the loss
+    assert last["train_transition"] < 0.1 * first["train_transition"]
     assert last["train_neg_entropy"] > first["train_neg_entropy"]
     assert "val_open_loop" in res.history[1] and "val_hold" in res.history[1]
 
@@ -32,6 +33,8 @@ def test_filter_is_history_free_and_its_gp_works_in_normalised_units():
     with torch.no_grad():
         m.latent_shift.copy_(torch.tensor([0.2, -0.3]))
         m.latent_scale.copy_(torch.tensor([1.7, 1.7]))
+        m.gp_shift.copy_(torch.tensor([-0.1, 0.4]))
+        m.gp_scale.copy_(torch.tensor([0.5, 2.5]))
     g = torch.Generator().manual_seed(0)
     obs = torch.randn(2, 5, 260, generator=g)
     td = TensorDict({"observation": obs, "action": torch.randn(2, 5, 2, generator=g)}, [2, 5])
@@ -44,10 +47,11 @@ def test_filter_is_history_free_and_its_gp_works_in_normalised_units():
     assert torch.allclose(mu, mean[0, 3]) and torch.allclose(c, cov[0, 3])
     raw, _ = m.encode(obs[0])
     assert torch.allclose(mean[0], (raw - m.latent_shift) / m.latent_scale, atol=1e-6)
-    # the normalised GP predicts the normalised image of the raw GP's prediction
+    # the normalised GP predicts the normalised image of the GP's prediction in raw latent units
     m.gp.eval()
     u = 0.03 * torch.randn(5, 2, generator=g)
-    raw_next, _ = m.gp.predict(raw.double(), u.double())
+    g_next, _ = m.gp.predict(m.to_gp_units(raw).double(), u.double())  # the GP works in its own units
+    raw_next = g_next * m.gp_scale.double() + m.gp_shift.double()
     z_next, _ = m.latent_gp().eval().predict(mean[0].double(), u.double())
     s, c0 = m.latent_scale.double(), m.latent_shift.double()
     assert torch.allclose(z_next, (raw_next - c0) / s, atol=1e-4)
