@@ -65,12 +65,19 @@ class EpisodeFrames:
                          source: str = "data") -> EpisodeFrames:
         """Frames from flat transition rows ``[N]`` (a collect buffer's ``buffer[:]`` or a McapDataset).
 
+        ``action_key``: the row's action u_t, ``"action"`` (the command) by default; another key the env writes
+        after each step (``"safety/applied_action"``, the executed velocity) is read from under ``"next"``.
+
         Rows of one episode must be contiguous (as the Collector and McapDataset write them); episodes are
         runs of equal ``("collector","traj_ids")``. Raises :class:`ModelError` on a missing key, a size
         other than ``obs_dim``/``action_dim``, or a non-finite observation or action (naming episode, step).
         """
         keys = set(rows.keys(include_nested=True, leaves_only=True))
         action_key = _key(action_key)
+        if action_key != "action" and ("next", *_tuple(action_key)) in keys:
+            # what the env reports after a step (("safety","applied_action"): the executed velocity) sits under
+            # "next" in the row of that step; the root copy belongs to the step before
+            action_key = ("next", *_tuple(action_key))
         for k in ("observation", ("next", "observation"), action_key, TRAJ_KEY):
             if k not in keys:
                 raise ModelError(f"{source} has no {_name(k)!r} key (has {sorted(map(_name, keys))[:12]}...)",
@@ -318,6 +325,10 @@ def check_finite_frames(td: TensorDictBase, what: str = "batch") -> None:
                     seq = seq * size + i
             raise ModelError(f"non-finite {key} in the {what} ({int(bad.sum())} frame(s) affected)", key=key,
                              episode=seq, step=idx[-1])
+
+
+def _tuple(k) -> tuple:
+    return k if isinstance(k, tuple) else (k,)
 
 
 def _key(k):

@@ -115,3 +115,12 @@ def test_when_a_key_is_missing_expect_error_naming_it():
     rows = _rows().exclude("action")
     with pytest.raises(ModelError, match="'action'"):
         EpisodeFrames.from_transitions(rows)
+
+
+def test_executed_action_is_read_from_the_step_that_executed_it():
+    rows = _rows((4,))
+    applied = rows["action"] * 0.5
+    rows.set(("next", "safety", "applied_action"), applied)
+    rows.set(("safety", "applied_action"), torch.zeros_like(applied))  # the step before's
+    fr = EpisodeFrames.from_transitions(rows, action_key="safety/applied_action")
+    assert torch.equal(fr.frames["action"][1:], applied)

@@ -38,18 +38,19 @@ def cable_run(tmp_path_factory) -> Path:
     return out
 
 
-def test_train_world_model_then_latent_gp_write_complete_run_folders(recipe, tmp_path, cable_run):
+def test_train_world_model_then_latent_gp_write_complete_run_folders(tmp_path, cable_run):
+    # in-process (the job recipes/train_world_model.py calls); the CLI itself is exercised by the compare test
     run = tmp_path / "rssm"
-    proc = recipe("train_world_model", "model=rssm", f"data.buffer={cable_run / 'buffer'}", *TINY,
-                  f"hydra.run.dir={run}")
-    assert proc.returncode == 0, proc.stderr[-3000:]
+    train_world_model_run(_cfg("train_world_model", ["model=rssm", f"data.buffer={cable_run / 'buffer'}", *TINY,
+                                                     "plots.fields=3", "plots.gp_samples=3", "plots.trajectories=6"]),
+                          run)
     for f in ("checkpoints/world_model.pt", "checkpoints/latent_gp.pt", "checkpoints/world_model_train.pt",
-              "checkpoints/latent_gp_train.pt", "validation_errors.pt", ".hydra/config.yaml"):
+              "checkpoints/latent_gp_train.pt", "validation_errors.pt"):
         assert (run / f).is_file(), f
     assert list((run / "metrics").rglob("*.csv")), "metrics/ holds the TorchRL CSV logger's scalars"
     for plot in ("learning_curves.png", "learning_curves_rssm.png", "latent_space.png", "field_reconstruction.png",
                  "open_loop_errors.png"):
-        assert (run / "plots" / plot).stat().st_size > 10_000, plot
+        assert (run / "plots" / plot).stat().st_size > 5_000, plot
     summary = json.loads((run / "summary.json").read_text())
     assert summary["model"] == "rssm" and set(summary["validation"]) == {"10", "20"}
     for w in ("10", "20"):
@@ -79,6 +80,8 @@ def test_compare_recipe_runs_end_to_end(recipe, tmp_path, cable_run):
         assert set(summary["validation"][model]) == {"10", "20"}
         assert summary["per_seed"][model].keys() == {"0"}
     assert (sweep / "plots" / "fig3_11_open_loop_errors.png").stat().st_size > 10_000
+    for job in ("0", "1"):  # each job is a complete run folder
+        assert (sweep / job / ".hydra" / "config.yaml").is_file() and (sweep / job / "summary.json").is_file()
     assert (sweep / "plots" / "learning_curves_static.png").is_file()
 
 
