@@ -64,3 +64,18 @@ def test_decoder_reconstructs_observations_in_mm():
         m.obs_mean.fill_(3.0)
     out = m.decode(torch.zeros(4, 2))
     assert out.shape == (4, 260) and float(out.mean()) == pytest.approx(3.0, abs=1.0)
+
+
+@pytest.mark.parametrize("norm", ["isotropic", "per_dim"])
+def test_latent_normalisation_modes(norm):
+    m = StaticVAESVGP(encoder_cells=(8,), decoder_cells=(8,), num_inducing=8, latent_norm=norm)
+    g = torch.Generator().manual_seed(0)
+    raw = torch.randn(5000, 2, generator=g) * torch.tensor([3.0, 0.5]) + torch.tensor([1.0, -2.0])
+    m.set_latent_normalization_from(raw)
+    z = m.normalize(raw)
+    assert torch.allclose(z.mean(0), torch.zeros(2), atol=1e-4)
+    if norm == "per_dim":
+        assert torch.allclose(z.var(0), torch.ones(2), atol=1e-3)
+    else:  # one scale: unit mean variance, the 6:1 aspect ratio kept
+        assert float(z.var(0).mean()) == pytest.approx(1.0, abs=1e-3)
+        assert float(z.std(0)[0] / z.std(0)[1]) == pytest.approx(6.0, rel=0.05)

@@ -102,8 +102,12 @@ def svgp_throughput(batch: int, batches: int) -> float:
     return batches * batch / _timed(one, batches)
 
 
-def _per_call_us(fn, calls: int) -> float:
-    return _timed(fn, calls) / calls * 1e6
+def _per_call_us(fn, calls: int) -> tuple[float, float]:
+    """Wall and CPU (process) microseconds per call; on a shared, loaded machine the CPU time is the cost of
+    the call itself, the wall time includes waiting for a core."""
+    c0 = time.process_time()
+    wall = _timed(fn, calls) / calls * 1e6
+    return wall, (time.process_time() - c0) / (calls + 1) * 1e6
 
 
 def latencies(calls: int) -> None:
@@ -111,16 +115,18 @@ def latencies(calls: int) -> None:
     model = RSSMWorldModel().eval()
     obs, act = torch.randn(260), 0.03 * torch.randn(2)
     state, state1 = model.init_filter(), model.init_filter((1,))
-    fused = _per_call_us(lambda: model.filter_step(state, obs, act), calls)
-    module = _per_call_us(lambda: model.filter_step(state1, obs[None], act[None]), calls)
-    emit(figure="rssm_filter_step_latency_batch1", unit="us", value=fused, reference=module,
-         reference_name="module path (batch of one)", ratio=module / fused, goal_us=200)
+    fused, fused_cpu = _per_call_us(lambda: model.filter_step(state, obs, act), calls)
+    module, module_cpu = _per_call_us(lambda: model.filter_step(state1, obs[None], act[None]), calls)
+    emit(figure="rssm_filter_step_latency_batch1", unit="us", value=fused, cpu_us=fused_cpu, reference=module,
+         reference_cpu_us=module_cpu, reference_name="module path (batch of one)", ratio=module / fused,
+         goal_us=200)
     gp = LatentSVGP(2, 2, 100).double().eval()
     x, u = torch.zeros(1, 2, dtype=torch.float64), torch.zeros(1, 2, dtype=torch.float64)
-    fast = _per_call_us(lambda: gp.predict(x, u), calls)
-    slow = _per_call_us(lambda: gp.predict_gpytorch(x, u), max(calls // 10, 20))
-    emit(figure="svgp_mean_var_latency_batch1", unit="us", value=fast, reference=slow,
-         reference_name="gpytorch likelihood(model(z))", ratio=slow / fast, goal_us=500, inducing=100)
+    fast, fast_cpu = _per_call_us(lambda: gp.predict(x, u), calls)
+    slow, slow_cpu = _per_call_us(lambda: gp.predict_gpytorch(x, u), max(calls // 10, 20))
+    emit(figure="svgp_mean_var_latency_batch1", unit="us", value=fast, cpu_us=fast_cpu, reference=slow,
+         reference_cpu_us=slow_cpu, reference_name="gpytorch likelihood(model(z))", ratio=slow / fast, goal_us=500,
+         inducing=100)
 
 
 def main() -> None:
