@@ -283,6 +283,7 @@ class TrainLatentGPRecipeConfig:
     plots: ModelPlotsConfig = field(default_factory=ModelPlotsConfig)
     logger: LoggerConfig = field(default_factory=LoggerConfig)
 
+
 # ---- search ----
 @dataclass
 class MORESearchConfig:
