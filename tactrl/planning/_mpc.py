@@ -27,7 +27,7 @@ import numpy as np
 from ._compile import compile_functions
 from ._dynamics import LatentDynamics
 from ._errors import PlannerConfigError
-from ._ocp import OCP, Layout, _unvech_np, build_ocp, quantile
+from ._ocp import OCP, Layout, _unvech_np, build_ocp, quantile, split_report
 from ._params import MPCParams
 from ._solver import NLPSolver
 
@@ -63,6 +63,7 @@ class Plan:
     goal_var: np.ndarray | None = None  # GP latent variance at (x_g, u = 0), per latent dim
     goal_uncertain: bool = False
     defect: float = 0.0  # largest shooting gap |μ_{i+1} − f(μ_i, u_i)| left by the solver (latent units)
+    clipped: bool = False  # the control law asked for more than the box at this step (the command was clipped)
 
     @property
     def ok(self) -> bool:
@@ -124,19 +125,52 @@ class ChanceConstrainedMPC:
             self.cold_solver = NLPSolver(self.ocp, p, name=f"mpc_{p.mode}_cold", tag=tag)
         else:
             self.cold_solver = self.solver
-        self._linearise, self._recurse = self.ocp.linearise, self.ocp.recurse
+        self._linearise, self._recurse, self._report = self.ocp.linearise, self.ocp.recurse, self.ocp.report
         self.compile_info = dict(self.solver.compile_info or {})
         if p.jit:
-            fns, info = compile_functions([self.ocp.linearise, self.ocp.recurse], tag=f"{tag}_prop",
+            fns, info = compile_functions([self.ocp.linearise, self.ocp.recurse, self.ocp.report], tag=f"{tag}_prop",
                                           flags=p.jit_flags, cache_dir=p.cache_dir)
-            self._linearise, self._recurse = fns["mpc_linearise"], fns["mpc_recurse"]
+            self._linearise, self._recurse, self._report = fns["mpc_linearise"], fns["mpc_recurse"], fns["mpc_report"]
             self.compile_info["propagation"] = info
         self.build_s = time.perf_counter() - t0
         self.layout: Layout = self.ocp.layout
+        self._templates()
         self._mem = _Memory()
         self.stats = ControlStats()
 
     # ---- configuration ---------------------------------------------------------------------------------
+    def _templates(self) -> None:
+        """Index arrays and bound vectors reused at every step (the control loop runs at up to 500 Hz)."""
+        lay, N = self.layout, self.N
+        self._i_mu0 = lay.w_rows("mu", 0)
+        self._i_s0 = lay.w_rows("s", 0) if lay.n_s else None
+        self._rows_u = lay.g_rows("u").reshape(N, self.n_u)
+        self._lbx = np.full(lay.n_w, -np.inf)
+        self._ubx = np.full(lay.n_w, np.inf)
+        self._lbg = np.zeros(lay.n_g)
+        self._ubg = np.zeros(lay.n_g)
+        if lay.n_s:  # exact: u + τ ≤ ub, u − τ ≥ lb, τ² − c²σ² ≥ 0, τ ≥ 0
+            self._rows_lo = lay.g_rows("u_lo").reshape(N, self.n_u)
+            self._rows_h = lay.g_rows("h").reshape(N, self.n_u)
+            self._lbg[self._rows_u] = -np.inf
+            self._ubg[self._rows_lo] = np.inf
+            self._ubg[self._rows_h] = np.inf
+            self._i_tau = np.stack([lay.w_rows("tau", i) for i in range(N)])
+            self._lbx[self._i_tau] = 0.0
+        self._rows_gap = lay.g_rows("gap_mu")
+        self._shift_w: dict[int, np.ndarray] = {}
+        self._shift_g: dict[int, np.ndarray] = {}
+
+    def _shifted_w(self, a: np.ndarray, k: int) -> np.ndarray:
+        if k not in self._shift_w:
+            self._shift_w[k] = self.layout.shift_index_w(k)
+        return a[self._shift_w[k]]
+
+    def _shifted_g(self, a: np.ndarray, k: int) -> np.ndarray:
+        if k not in self._shift_g:
+            self._shift_g[k] = self.layout.shift_index_g(k)
+        return a[self._shift_g[k]]
+
     @staticmethod
     def _gain(K: Any, nx: int, nu: int) -> np.ndarray:
         if K is None:
@@ -177,21 +211,22 @@ class ChanceConstrainedMPC:
     # ---- one solve ---------------------------------------------------------------------------------------
     def _pvec(self, goal: np.ndarray, ref: np.ndarray) -> np.ndarray:
         P = self.ocp.params
-        extra = {}
-        if P.exact:
-            extra = {"ub": self.u_upper, "lb": self.u_lower, "c": self.c}
+        extra = {"c": self.c} if P.exact else {}
         return P.join(x_g=goal, x_r=ref, q=self.q, r=self.r, w_N=self.params.terminal_weight, K=self.K, **extra)
 
-    def _initial_guess(self, x0: np.ndarray, s0: np.ndarray) -> np.ndarray:
-        lay = self.layout
-        mu = np.repeat(x0[:, None], self.N + 1, axis=1)
-        s = np.repeat(s0[:, None] / self.ocp.sigma_scale, self.N + 1, axis=1) if lay.n_s else None
-        return lay.join_w(mu, s, np.zeros((self.n_u, self.N)))
-
-    def _shift(self, a: np.ndarray, k: int, kind: str) -> np.ndarray:
-        for _ in range(k):
-            a = self.layout.shift_w(a) if kind == "w" else self.layout.shift_g(a)
-        return a
+    def _initial_guess(self, x0: np.ndarray, s0: np.ndarray, p: np.ndarray) -> np.ndarray:
+        """Without a warm start: the mean rollout under the feedback law with v = 0 (no shooting defects), and
+        its covariances; falls back to a constant trajectory where the model gives no finite rollout."""
+        lay, N = self.layout, self.N
+        ct = np.zeros((lay.n_c, N))
+        mu = np.asarray(self.ocp.rollout(x0, ct[:self.n_u], p))
+        if not np.all(np.isfinite(mu)):
+            mu = np.repeat(x0[:, None], N + 1, axis=1)
+        s = None
+        if lay.n_s:
+            S = split_report(self._report(mu, ct[:self.n_u], p, s0, self.c), lay)[0]
+            s = (S if np.all(np.isfinite(S)) else np.repeat(s0[:, None], N + 1, axis=1)) / self.ocp.sigma_scale
+        return lay.join_w(mu, s, ct)
 
     def solve(self, x0: Any, goal: Any, *, sigma0: Any = None, reference: Any = None) -> Plan:
         """Solve once from latent ``x0`` [n_x] towards ``goal`` [n_x] (warm-started from the previous solution,
@@ -213,42 +248,42 @@ class ChanceConstrainedMPC:
         m = self._mem
         warm = m.w is not None
         if warm:
-            w0 = self._shift(m.w, m.age, "w")
-            lam_x0 = self._shift(m.lam_x, m.age, "w")
-            lam_g0 = self._shift(m.lam_g, m.age, "g")
+            k = min(m.age, N)
+            w0, lam_x0, lam_g0 = self._shifted_w(m.w, k), self._shifted_w(m.lam_x, k), self._shifted_g(m.lam_g, k)
         else:
-            w0, lam_x0, lam_g0 = self._initial_guess(x0, s0), None, None
-        lbx = np.full(lay.n_w, -np.inf)
-        ubx = np.full(lay.n_w, np.inf)
-        lbx[lay.w_rows("mu", 0)] = ubx[lay.w_rows("mu", 0)] = x0
-        lbg = np.zeros(lay.n_g)
-        ubg = np.zeros(lay.n_g)
-        rows_u = lay.g_rows("u").reshape(N, self.n_u)
+            w0, lam_x0, lam_g0 = self._initial_guess(x0, s0, p), None, None
+        lbx, ubx, lbg, ubg = self._lbx.copy(), self._ubx.copy(), self._lbg.copy(), self._ubg.copy()
+        lbx[self._i_mu0] = ubx[self._i_mu0] = x0
         lo, hi = self.u_lower, self.u_upper
+        if np.any(lo > hi):
+            return fail("infeasible_bounds")
         if lay.n_s:
-            lbx[lay.w_rows("s", 0)] = ubx[lay.w_rows("s", 0)] = s0 / self.ocp.sigma_scale
-            lbg[rows_u] = lo / self.u_scale
-            ubg[rows_u] = hi / self.u_scale
-            ubg[lay.g_rows("h_up")] = np.inf
-            ubg[lay.g_rows("h_lo")] = np.inf
+            lbx[self._i_s0] = ubx[self._i_s0] = s0 / self.ocp.sigma_scale
+            ubg[self._rows_u] = hi / self.u_scale
+            lbg[self._rows_lo] = lo / self.u_scale
+            # τ² ≥ c² KΣKᵀ has a zero gradient at τ = 0; where KΣKᵀ is 0 by construction (no feedback, or stage 0
+            # with Σ_0 = 0) the back-off is 0: fix τ there and drop the row (it would stall the interior point)
+            if not np.any(self.K):
+                ubx[self._i_tau] = 0.0
+                lbg[self._rows_h] = -np.inf
+            elif not np.any(S0):
+                ubx[self._i_tau[0]] = 0.0
+                lbg[self._rows_h[0]] = -np.inf
         else:
-            # zero-order: Σ and the tightening along the previous plan, shifted (or the initial guess)
-            mu_bar, _, vt_bar = lay.split_w(w0)
+            # zero-order: Σ and the tightening along the previous plan, shifted (or along the initial guess)
             if m.lin is not None and m.age <= N - 1:
                 V, J = (_shift_cols(a, m.age) for a in m.lin)
             else:
-                V, J, _ = (np.asarray(a) for a in self._linearise(mu_bar, vt_bar, p))
-            _, t, _ = self._recurse(s0, V, J, p, self.c)
-            t = np.asarray(t).T  # [N, n_u]
+                mu_bar, _, ct_bar = lay.split_w(w0)
+                V, J, _ = (np.asarray(a) for a in self._linearise(mu_bar, ct_bar[:self.n_u], p))
+            t = np.asarray(self._recurse(s0, V, J, p, self.c)[1]).T  # [N, n_u]
             if not np.all(np.isfinite(t)):
                 return fail("non_finite_model")
             lo_t, hi_t = lo + t, hi - t
             if np.any(lo_t > hi_t):
                 return fail("infeasible_tightening")
-            lbg[rows_u] = lo_t / self.u_scale
-            ubg[rows_u] = hi_t / self.u_scale
-        if np.any(lo > hi):
-            return fail("infeasible_bounds")
+            lbg[self._rows_u] = lo_t / self.u_scale
+            ubg[self._rows_u] = hi_t / self.u_scale
         solver = self.solver if warm else self.cold_solver
         res = solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=lam_x0, lam_g0=lam_g0)
         self.stats.solves += 1
@@ -256,14 +291,14 @@ class ChanceConstrainedMPC:
             return fail(res.reason, res.raw_status, res.iterations, res.nlp_ms)
         if not (np.all(np.isfinite(res.w)) and np.isfinite(res.f)):
             return fail("non_finite_solution", res.raw_status, res.iterations, res.nlp_ms)
+        # the real-time iteration's defects (warm steps, and its cold warm-up) are closed by the next steps
         ok, why, defect = self._feasible(res.g, lbg, ubg, converged=res.verdict == "ok",
-                                         rti=warm and self.params.real_time_iteration)
+                                         rti=self.params.real_time_iteration)
         if not ok:
             return fail(why, res.raw_status, res.iterations, res.nlp_ms)
-        mu, _, vt = lay.split_w(res.w)
-        V, J, U = (np.asarray(a) for a in self._linearise(mu, vt, p))
-        S, t, trq = self._recurse(s0, V, J, p, self.c)
-        S, t = np.asarray(S), np.asarray(t)
+        mu, _, ct = lay.split_w(res.w)
+        vt = ct[:self.n_u]
+        S, t, trq, U, V, J = split_report(self._report(mu, vt, p, s0, self.c), lay)
         if not (np.all(np.isfinite(V)) and np.all(np.isfinite(J)) and np.all(np.isfinite(S))):
             return fail("non_finite_model", res.raw_status, res.iterations, res.nlp_ms)
         cost = float(res.f) + (float(trq) if not lay.n_s else 0.0)
@@ -281,14 +316,13 @@ class ChanceConstrainedMPC:
         """Accept a solution: a converged one meets the solver's tolerance; an iteration-limited one is trusted up
         to 1e-2 latent units of shooting defect, except in the real-time iteration, whose defects the next
         steps close (they are reported in ``Plan.defect``). The first control must respect its bounds."""
-        lay = self.layout
-        viol = np.maximum(lbg - g, 0) + np.maximum(g - ubg, 0)
-        viol[~np.isfinite(viol)] = 0
-        defect = float(np.max(viol[lay.g_rows("gap_mu")], initial=0.0))
-        first_u = viol[lay.g_rows("u")][: self.n_u]
+        gap = g[self._rows_gap]
+        defect = float(np.max(np.abs(gap), initial=0.0))
+        ru = self._rows_u[0] if not self.layout.n_s else np.concatenate([self._rows_u[0], self._rows_lo[0]])
+        first_u = np.maximum(lbg[ru] - g[ru], 0) + np.maximum(g[ru] - ubg[ru], 0)
         if not (converged or rti) and defect > 1e-2:
             return False, "not_converged", defect
-        if first_u.size and float(np.max(first_u)) > 1e-6 * 1e3:
+        if float(np.max(first_u)) > 1e-3:  # scaled units: 0.1 % of the box half-width
             return False, "infeasible", defect
         return True, "", defect
 
@@ -336,7 +370,9 @@ class ChanceConstrainedMPC:
         """
         t0 = time.perf_counter()
         goal = self._check_goal(goal)
-        x = np.asarray(x, dtype=np.float64).reshape(self.n_x)
+        x = np.asarray(x, dtype=np.float64).reshape(-1)
+        if x.shape != (self.n_x,):
+            raise PlannerConfigError(f"must be a latent vector of {self.n_x} entries, got shape {list(x.shape)}", key="x")
         ref = goal if reference is None else np.asarray(reference, dtype=np.float64).reshape(self.n_x)
         m = self._mem
         self.stats.steps += 1
@@ -374,16 +410,19 @@ class ChanceConstrainedMPC:
                     log.warning("MPC safe stop after %d consecutive failures (%s, %s): zero velocity", m.failures,
                                 plan.reason, plan.solver_status)
         m.age += 1
-        u = self._guard(u)
+        u, plan.clipped = self._guard(u)
         plan.solve_ms = 1e3 * (time.perf_counter() - t0)
         return u, plan
 
-    def _guard(self, u: np.ndarray) -> np.ndarray:
+    def _guard(self, u: np.ndarray) -> tuple[np.ndarray, bool]:
         u = np.asarray(u, dtype=np.float64).reshape(self.n_u)
         if not np.all(np.isfinite(u)):
             log.warning("MPC command %s is not finite: zero velocity", u)
-            return np.zeros(self.n_u)
-        return np.clip(u, self.u_lower, self.u_upper)
+            return np.zeros(self.n_u), True
+        lo = np.minimum(self.u_lower, self.u_upper)  # bounds made infeasible at run time still bound the command
+        hi = np.maximum(self.u_lower, self.u_upper)
+        c = np.clip(u, lo, hi)
+        return c, bool(np.any(np.abs(c - u) > 1e-12))
 
 
 def _replace(plan: Plan, **kw: Any) -> Plan:

@@ -8,6 +8,7 @@ code                paper
 ``mu[i]``           μ_i^x, mean latent state at stage i (eq. 3.15), ``mu[0] = q(o_0)``
 ``S[i]`` / ``s[i]`` Σ_i^x and its lower-triangle vector vech(Σ_i) (scaled by ``sigma_scale``)
 ``vt[i]``           v_i / u_scale, the feedforward control (eq. 3.11), dimensionless
+``tau[i]``          τ_i / u_scale, the back-off of eq. 3.14 as a decision variable (``exact``)
 ``K``, ``x_r``      feedback gain and reference of u_i = K(μ_i − x_r) + v_i (eq. 3.11)
 ``x_g``, ``Q``      goal and state weight of the cost (eq. 3.13)
 ``A``               J_x + J_u K, so that J Σ̃ Jᵀ = A Σ Aᵀ for Σ̃ of eq. 3.12
@@ -19,8 +20,14 @@ Propagation (eq. 3.10, 3.12): Σ_{i+1} = diag σ²(μ_i, u_i) + A_i Σ_i A_iᵀ,
 
 Chance constraints (eq. 3.14): lb_j + t_ij ≤ u_ij ≤ ub_j − t_ij. We use Φ⁻¹ of the per-half-space level
 (eq. 3.14's √2 belongs to the erf form, Φ⁻¹(δ) = √2 erf⁻¹(2δ − 1)). In ``exact`` mode the square root
-of K Σ Kᵀ has an unbounded derivative at 0 and no value once an iterate makes Σ indefinite, so we use the
-equivalent smooth pair  ub − u ≥ 0  and  (ub − u)² − c² K Σ Kᵀ ≥ 0  (and the same for lb).
+of K Σ Kᵀ has an unbounded derivative at 0 and no value once an iterate makes Σ indefinite, so a back-off
+variable τ_ij ≥ 0 per control carries it, with the smooth, exactly equivalent constraints
+
+    u_ij + τ_ij ≤ ub_j,    u_ij − τ_ij ≥ lb_j,    τ_ij² − c² K_j Σ_i K_jᵀ ≥ 0,    τ_ij ≥ 0
+
+(τ ≥ 0 and τ² ≥ c²σ² is τ ≥ cσ). The tempting single form (ub − u)² ≥ c²σ² with u ≤ ub is equivalent
+too, but its spurious branch u ≥ ub + cσ makes the feasible set fall apart around an infeasible start
+(IPOPT then lands in restoration) and its gradient vanishes at u = ub.
 
 ``exact``: μ, Σ and v are all decision variables; J and σ² depend on them (the dissertation's NLP).
 ``fast`` (zero-order, Lahr et al. 2023): only μ and v are decision variables; Σ and t are evaluated
@@ -90,8 +97,12 @@ class Layout:
         return self.n_x * (self.n_x + 1) // 2 if self.exact else 0
 
     @property
-    def stage_w(self) -> int:  # [mu, s, vt]
-        return self.n_x + self.n_s + self.n_u
+    def n_c(self) -> int:  # control-part rows per stage: vt (and tau in exact mode)
+        return 2 * self.n_u if self.exact else self.n_u
+
+    @property
+    def stage_w(self) -> int:  # [mu, s, vt, tau]
+        return self.n_x + self.n_s + self.n_c
 
     @property
     def final_w(self) -> int:  # [mu, s]
@@ -102,7 +113,7 @@ class Layout:
         return self.N * self.stage_w + self.final_w
 
     @property
-    def stage_g(self) -> int:  # [gap mu, gap s, u/u_scale, (h_up, h_lo)]
+    def stage_g(self) -> int:  # [gap mu, gap s, u/u_scale (+ tau), (u/u_scale − tau, tau² − c²σ²/u_scale²)]
         return self.n_x + self.n_s + self.n_u + (2 * self.n_u if self.exact else 0)
 
     @property
@@ -110,7 +121,8 @@ class Layout:
         return self.N * self.stage_g
 
     def split_w(self, w):
-        """w -> (mu [n_x, N+1], s [n_s, N+1] or None, vt [n_u, N]) for CasADi or numpy w."""
+        """w -> (mu [n_x, N+1], s [n_s, N+1] or None, ctrl [n_c, N]) for CasADi or numpy w; ctrl is vt, with tau
+        below it in exact mode."""
         nx, ns, nu, N = self.n_x, self.n_s, self.n_u, self.N
         if isinstance(w, np.ndarray):
             st = w[: N * self.stage_w].reshape(N, self.stage_w).T
@@ -124,11 +136,18 @@ class Layout:
         s = ca.horzcat(st[nx:nx + ns, :], fin[nx:]) if ns else None
         return mu, s, st[nx + ns:, :]
 
-    def join_w(self, mu: np.ndarray, s: np.ndarray | None, vt: np.ndarray) -> np.ndarray:
-        parts = [mu[:, :self.N]] + ([s[:, :self.N]] if self.n_s else []) + [vt]
+    def join_w(self, mu: np.ndarray, s: np.ndarray | None, ctrl: np.ndarray) -> np.ndarray:
+        parts = [mu[:, :self.N]] + ([s[:, :self.N]] if self.n_s else []) + [ctrl]
         st = np.concatenate(parts, axis=0).T.reshape(-1)
         fin = np.concatenate([mu[:, self.N]] + ([s[:, self.N]] if self.n_s else []))
         return np.concatenate([st, fin])
+
+    def shift_index_w(self, k: int) -> np.ndarray:
+        """Indices i with shift_w applied k times == w[i] (one gather instead of k reshapes)."""
+        return _shift_index(self, k, self.n_w, self.shift_w)
+
+    def shift_index_g(self, k: int) -> np.ndarray:
+        return _shift_index(self, k, self.n_g, self.shift_g)
 
     def shift_w(self, w: np.ndarray) -> np.ndarray:
         """The plan one stage later: stages 1..N−1, then the last stage repeated from the final state."""
@@ -143,23 +162,42 @@ class Layout:
         return np.concatenate([st[1:], st[-1:]]).reshape(-1)
 
     def g_rows(self, part: str) -> np.ndarray:
-        """Row indices of one constraint block over all stages: gap_mu, gap_s, u, h_up, h_lo."""
+        """Row indices of one constraint block over all stages: gap_mu, gap_s, u (exact: u + tau), u_lo
+        (exact: u − tau), h (exact: tau² − c²σ²)."""
         nx, ns, nu = self.n_x, self.n_s, self.n_u
-        offs = {"gap_mu": (0, nx), "gap_s": (nx, ns), "u": (nx + ns, nu), "h_up": (nx + ns + nu, nu),
-                "h_lo": (nx + ns + 2 * nu, nu)}
+        offs = {"gap_mu": (0, nx), "gap_s": (nx, ns), "u": (nx + ns, nu), "u_lo": (nx + ns + nu, nu),
+                "h": (nx + ns + 2 * nu, nu)}
         o, n = offs[part]
         return (np.arange(self.N)[:, None] * self.stage_g + o + np.arange(n)[None, :]).reshape(-1)
 
     def w_rows(self, part: str, stage: int) -> np.ndarray:
         nx, ns = self.n_x, self.n_s
         base = stage * self.stage_w
-        o, n = {"mu": (0, nx), "s": (nx, ns), "vt": (nx + ns, self.n_u)}[part]
+        o, n = {"mu": (0, nx), "s": (nx, ns), "vt": (nx + ns, self.n_u), "tau": (nx + ns + self.n_u, self.n_u)}[part]
         return base + o + np.arange(n)
+
+
+def split_report(a: np.ndarray, lay: Layout) -> tuple[np.ndarray, ...]:
+    """The stacked output of ``report`` -> (vech Σ [n_s, N+1], t [n_u, N], trq, u [n_u, N], var [n_x, N], jac)."""
+    nx, nu, N = lay.n_x, lay.n_u, lay.N
+    ns = nx * (nx + 1) // 2
+    a = np.asarray(a, dtype=np.float64).reshape(-1)
+    sizes = [ns * (N + 1), nu * N, 1, nu * N, nx * N, nx * (nx + nu) * N]
+    parts = np.split(a, np.cumsum(sizes)[:-1])
+    shapes = [(N + 1, ns), (N, nu), None, (N, nu), (N, nx), (N, nx * (nx + nu))]
+    return tuple(parts[i][0] if shapes[i] is None else parts[i].reshape(shapes[i]).T for i in range(6))
+
+
+def _shift_index(lay: Layout, k: int, n: int, shift) -> np.ndarray:
+    idx = np.arange(n, dtype=np.float64)
+    for _ in range(k):
+        idx = shift(idx)
+    return idx.astype(np.int64)
 
 
 @dataclass
 class ParamLayout:
-    """The NLP parameter vector p = [x_g, x_r, q, r, w_N, vec K, (ub, lb, c)]."""
+    """The NLP parameter vector p = [x_g, x_r, q, r, w_N, vec K, (c)]."""
 
     n_x: int
     n_u: int
@@ -167,23 +205,23 @@ class ParamLayout:
 
     @property
     def size(self) -> int:
-        return 3 * self.n_x + self.n_u + 1 + self.n_u * self.n_x + (2 * self.n_u + 1 if self.exact else 0)
+        return 3 * self.n_x + self.n_u + 1 + self.n_u * self.n_x + (1 if self.exact else 0)
 
     def split(self, p):
         nx, nu = self.n_x, self.n_u
         o = 0
         out = {}
         for name, n in [("x_g", nx), ("x_r", nx), ("q", nx), ("r", nu), ("w_N", 1), ("K", nu * nx)] + (
-                [("ub", nu), ("lb", nu), ("c", 1)] if self.exact else []):
+                [("c", 1)] if self.exact else []):
             out[name] = p[o:o + n]
             o += n
         out["K"] = ca.reshape(out["K"], nu, nx) if not isinstance(p, np.ndarray) else out["K"].reshape(nx, nu).T
         return out
 
-    def join(self, *, x_g, x_r, q, r, w_N, K, ub=None, lb=None, c=None) -> np.ndarray:
+    def join(self, *, x_g, x_r, q, r, w_N, K, c=None) -> np.ndarray:
         parts = [x_g, x_r, q, r, [w_N], np.asarray(K, dtype=np.float64).T.reshape(-1)]
         if self.exact:
-            parts += [ub, lb, [c]]
+            parts += [[c]]
         return np.concatenate([np.asarray(a, dtype=np.float64).reshape(-1) for a in parts])
 
 
@@ -199,6 +237,8 @@ class OCP:
     gn_hessian: ca.Function | None
     linearise: ca.Function  # (mu [n_x, N+1], vt [n_u, N], p) -> (var [n_x, N], jac, u [n_u, N])
     recurse: ca.Function  # (vech Σ0, var, jac, p, c) -> (vech Σ [n_s, N+1], t [n_u, N], tr(QΣ) cost)
+    report: ca.Function  # (mu, vt, p, vech Σ0, c) -> (vech Σ, t, tr(QΣ), u, var, jac): both, along a new plan
+    rollout: ca.Function  # (x0, vt [n_u, N], p) -> mu [n_x, N+1]: the mean dynamics under the control law
     stage: ca.Function
 
 
@@ -226,19 +266,17 @@ def build_ocp(dyn: LatentDynamics, params: MPCParams, u_scale: np.ndarray, *, ex
     u = ca.mtimes(K, mu - xr) + usc * vt
     if exact:
         s = Sym.sym("s", lay.n_s)
-        ub = Sym.sym("ub", nu)
-        lb = Sym.sym("lb", nu)
+        tau = Sym.sym("tau", nu)
         c = Sym.sym("c")
         Sig = _unvech(s * sigma_scale, nx, Sym)
         J = jac_f(mu, u)
         A = J[:, :nx] + ca.mtimes(J[:, nx:], K)
         S_next = ca.diag(var_f(mu, u)) + ca.mtimes([A, Sig, A.T])
         su2 = ca.diag(ca.mtimes([K, Sig, K.T]))
-        h_up = ((ub - u) ** 2 - c ** 2 * su2) / usc ** 2
-        h_lo = ((u - lb) ** 2 - c ** 2 * su2) / usc ** 2
-        stage = ca.Function("mpc_stage", [mu, s, vt, Kv, xr, ub, lb, c],
-                            [mean_f(mu, u), _vech(S_next, nx) / sigma_scale, u / usc, h_up, h_lo],
-                            ["mu", "s", "vt", "K", "x_r", "ub", "lb", "c"], ["mu_next", "s_next", "u", "h_up", "h_lo"])
+        h = tau ** 2 - c ** 2 * su2 / usc ** 2
+        stage = ca.Function("mpc_stage", [mu, s, vt, tau, Kv, xr, c],
+                            [mean_f(mu, u), _vech(S_next, nx) / sigma_scale, u / usc + tau, u / usc - tau, h],
+                            ["mu", "s", "vt", "tau", "K", "x_r", "c"], ["mu_next", "s_next", "u_up", "u_lo", "h"])
     else:
         stage = ca.Function("mpc_stage", [mu, vt, Kv, xr], [mean_f(mu, u), u / usc],
                             ["mu", "vt", "K", "x_r"], ["mu_next", "u"])
@@ -247,13 +285,14 @@ def build_ocp(dyn: LatentDynamics, params: MPCParams, u_scale: np.ndarray, *, ex
     w = ca.MX.sym("w", lay.n_w)
     p = ca.MX.sym("p", par.size)
     P = par.split(p)
-    MU, SS, VT = lay.split_w(w)
+    MU, SS, CT = lay.split_w(w)
+    VT = CT[:nu, :]
     stages = stage.map(N, "serial")
     rep = lambda a: ca.repmat(a, 1, N)  # noqa: E731
     if exact:
-        mu_n, s_n, U, HU, HL = stages(MU[:, :N], SS[:, :N], VT, rep(ca.vec(P["K"])), rep(P["x_r"]), rep(P["ub"]),
-                                      rep(P["lb"]), rep(P["c"]))
-        G = ca.vertcat(MU[:, 1:] - mu_n, SS[:, 1:] - s_n, U, HU, HL)
+        mu_n, s_n, UP, LO, H = stages(MU[:, :N], SS[:, :N], VT, CT[nu:, :], rep(ca.vec(P["K"])), rep(P["x_r"]),
+                                      rep(P["c"]))
+        G = ca.vertcat(MU[:, 1:] - mu_n, SS[:, 1:] - s_n, UP, LO, H)
     else:
         mu_n, U = stages(MU[:, :N], VT, rep(ca.vec(P["K"])), rep(P["x_r"]))
         G = ca.vertcat(MU[:, 1:] - mu_n, U)
@@ -268,8 +307,8 @@ def build_ocp(dyn: LatentDynamics, params: MPCParams, u_scale: np.ndarray, *, ex
         ws = ca.SX.sym("w", lay.n_w)
         ps = ca.SX.sym("p", par.size)
         Ps = par.split(ps)
-        MUs, SSs, VTs = lay.split_w(ws)
-        Us = ca.mtimes(Ps["K"], MUs[:, :N] - ca.repmat(Ps["x_r"], 1, N)) / ca.repmat(usc, 1, N) + VTs
+        MUs, SSs, CTs = lay.split_w(ws)
+        Us = ca.mtimes(Ps["K"], MUs[:, :N] - ca.repmat(Ps["x_r"], 1, N)) / ca.repmat(usc, 1, N) + CTs[:nu, :]
         fs = _cost(MUs, SSs, Us, Ps, lay, sigma_scale, ca.SX)
         lam_f = ca.SX.sym("lam_f")
         lam_g = ca.SX.sym("lam_g", lay.n_g)
@@ -277,10 +316,19 @@ def build_ocp(dyn: LatentDynamics, params: MPCParams, u_scale: np.ndarray, *, ex
         gn = ca.Function("nlp_hess_l", [ws, ps, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"],
                          ["hess_gamma_x_x"])
 
-    linearise, recurse = _propagation(dyn, lay, par, u_scale, mean_f, var_f, jac_f, expand)
+    # the propagation keeps the variance as MX matrix products: compiled, loops over constant arrays beat
+    # 40k lines of straight-line SX (measured: same speed, a quarter of the compile time)
+    linearise, recurse, report = _propagation(dyn, lay, par, u_scale, mean_f, dyn.var, jac_f, expand)
+    # a dynamically feasible initial guess for a solve without a warm start
+    xs, vs, ps = ca.SX.sym("x", nx), ca.SX.sym("vt", nu), ca.SX.sym("p", par.size)
+    Pr = par.split(ps)
+    step = ca.Function("mean_step", [xs, vs, ps], [mean_f(xs, ca.mtimes(Pr["K"], xs - Pr["x_r"]) + usc * vs)])
+    x0m, vtm, pm = ca.MX.sym("x0", nx), ca.MX.sym("vt", nu, N), ca.MX.sym("p", par.size)
+    traj = step.mapaccum("mean_rollout", N)(x0m, vtm, ca.repmat(pm, 1, N))
+    rollout = ca.Function("mpc_rollout", [x0m, vtm, pm], [ca.horzcat(x0m, traj)], ["x0", "vt", "p"], ["mu"])
     return OCP(nlp=nlp, layout=lay, params=par, u_scale=np.asarray(u_scale, dtype=np.float64),
                sigma_scale=sigma_scale if exact else 1.0, gn_hessian=gn, linearise=linearise, recurse=recurse,
-               stage=stage)
+               report=report, rollout=rollout, stage=stage)
 
 
 def _sx(f: ca.Function) -> ca.Function:
@@ -356,4 +404,11 @@ def _propagation(dyn: LatentDynamics, lay: Layout, par: ParamLayout, u_scale, me
     trq = ca.sum2(ca.sum1(ca.repmat(P["q"], 1, N) * S_all[diag_rows, 1:]) * weights)
     recurse = ca.Function("mpc_recurse", [s0, Vs, Js, p, c], [S_all, t, trq],
                           ["s0", "var", "jac", "p", "c"], ["s", "t", "trq"])
-    return linearise, recurse
+    # both at once along a new plan (one call per control step)
+    V1, J1, U1 = linearise(mu, vt, p)
+    S1, t1, q1 = recurse(s0, V1, J1, p, c)
+    # one stacked output: a single conversion per call in the control loop (split by ``split_report``)
+    report = ca.Function("mpc_report", [mu, vt, p, s0, c],
+                         [ca.vertcat(ca.vec(S1), ca.vec(t1), q1, ca.vec(U1), ca.vec(V1), ca.vec(J1))],
+                         ["mu", "vt", "p", "s0", "c"], ["stacked"])
+    return linearise, recurse, report

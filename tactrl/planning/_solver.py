@@ -135,6 +135,7 @@ class NLPSolver:
         F = compiled[oracle.name()]
         fx, gx = F(x, p)
         new_opts = {k: v for k, v in opts.items() if k != "hess_lag"}
+        new_opts["no_nlp_grad"] = True  # the oracle is compiled: no AD through it (lam_p is not asked for)
         for k, f in derivs.items():
             new_opts[k] = compiled[f.name()]
         return ca.nlpsol(name, plugin, {"x": x, "p": p, "f": fx, "g": gx}, new_opts)
