@@ -16,6 +16,7 @@ failures, or with no plan to fall back on, the command is zero velocity (``SAFE_
 
 from __future__ import annotations
 
+import copy
 import logging
 import time
 from dataclasses import dataclass, field
@@ -203,6 +204,15 @@ class ChanceConstrainedMPC:
     def reset(self) -> None:
         """Forget the warm start, the stored plan and the failure count (a new episode)."""
         self._mem = _Memory()
+
+    def fork(self) -> ChanceConstrainedMPC:
+        """A planner sharing this one's problem and (compiled) solvers, with its own warm start, failure count
+        and statistics (one per env of a batched env)."""
+        other = copy.copy(self)
+        other._mem = _Memory()
+        other.stats = ControlStats()
+        other.u_lower, other.u_upper = self.u_lower.copy(), self.u_upper.copy()
+        return other
 
     @property
     def last_plan(self) -> Plan | None:
