@@ -141,6 +141,10 @@ class FlipDemosRecipeConfig:
     flip: FlipDemosConfig = field(default_factory=FlipDemosConfig)
 
 
+# ---- planning ----
+from .planning import MPCParams  # noqa: E402  (conf/planner/mpc.yaml; checked again by MPCParams.__post_init__)
+
+
 _REGISTERED = False
 
 
@@ -157,6 +161,8 @@ def register_configs() -> ConfigStore:
         cs.store(group="env", name="page_flip_schema", node=PageFlipEnvConfig)
         cs.store(name="flip_demos_schema", node=FlipDemosRecipeConfig)
         cs.store(name="replay_schema", node=ReplayRecipeConfig)
+        # ---- planning ----
+        cs.store(group="planner", name="mpc_schema", node=MPCParams)
         _REGISTERED = True
     return cs
 
@@ -169,6 +175,7 @@ __all__ = [
     "CollectConfig",
     "CollectRecipeConfig",
     "LoggerConfig",
+    "MPCParams",
     "RandomSectorsConfig",
     "RecorderConfig",
     "ReplayRecipeConfig",

@@ -29,7 +29,7 @@ class MPCParams:
     state_weight: list[float] = field(default_factory=lambda: [1.0])  # diag Q of eq. 3.13 (one value: all dims)
     terminal_weight: float = 1.0  # l_f of eq. 3.1a as a multiple of Q; 0 gives eq. 3.15's sum to N-1
     control_weight: list[float] = field(default_factory=lambda: [0.0])  # diag R on u/u_max; eq. 3.13 has none
-    feedback_gain: list[list[float]] | None = None  # K of eq. 3.11, [n_u][n_x] (m/s per latent unit); None: 0
+    feedback_gain: Any = None  # K of eq. 3.11, [n_u][n_x] m/s per latent unit; None: 0 (Any: OmegaConf is strict on nested lists)
     max_speed_m_per_s: float = 0.05  # CableWorldParams.max_speed_m_per_s; box |u_j| <= max_speed / sqrt(n_u)
     u_lower: list[float] | None = None  # explicit box (m/s), instead of the inscribed square
     u_upper: list[float] | None = None
