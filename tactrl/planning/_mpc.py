@@ -256,7 +256,8 @@ class ChanceConstrainedMPC:
             return fail("non_finite_state")
         p = self._pvec(goal, ref)
         m = self._mem
-        warm = m.w is not None
+        # a plan run to its end (receding="plan") leaves nothing to shift: solve cold from the rollout guess
+        warm = m.w is not None and m.age < N
         if warm:
             k = min(m.age, N)
             w0, lam_x0, lam_g0 = self._shifted_w(m.w, k), self._shifted_w(m.lam_x, k), self._shifted_g(m.lam_g, k)

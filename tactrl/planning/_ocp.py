@@ -313,8 +313,10 @@ def build_ocp(dyn: LatentDynamics, params: MPCParams, u_scale: np.ndarray, *, ex
         lam_f = ca.SX.sym("lam_f")
         lam_g = ca.SX.sym("lam_g", lay.n_g)
         H = lam_f * ca.hessian(fs, ws)[0]
+        # sqpmethod takes the full symmetric matrix, IPOPT its upper triangle
+        H = ca.triu(H) if params.resolved_solver == "ipopt" else H
         gn = ca.Function("nlp_hess_l", [ws, ps, lam_f, lam_g], [H], ["x", "p", "lam_f", "lam_g"],
-                         ["hess_gamma_x_x"])
+                         ["triu_hess_gamma_x_x" if params.resolved_solver == "ipopt" else "hess_gamma_x_x"])
 
     # the propagation keeps the variance as MX matrix products: compiled, loops over constant arrays beat
     # 40k lines of straight-line SX (measured: same speed, a quarter of the compile time)
