@@ -77,6 +77,7 @@ class _Memory:
     lam_x: np.ndarray | None = None
     lam_g: np.ndarray | None = None
     lin: tuple[np.ndarray, np.ndarray] | None = None  # (var, jac) along the last accepted plan
+    t_next: np.ndarray | None = None  # [n_u, N] tightening along that plan shifted by one, from Σ_0 = 0
     plan: Plan | None = None
     age: int = 0  # control steps since `plan` was made
     failures: int = 0
@@ -220,9 +221,14 @@ class ChanceConstrainedMPC:
 
     # ---- one solve ---------------------------------------------------------------------------------------
     def _pvec(self, goal: np.ndarray, ref: np.ndarray) -> np.ndarray:
-        P = self.ocp.params
-        extra = {"c": self.c} if P.exact else {}
-        return P.join(x_g=goal, x_r=ref, q=self.q, r=self.r, w_N=self.params.terminal_weight, K=self.K, **extra)
+        key = (goal.tobytes(), ref.tobytes())
+        if getattr(self, "_p_key", None) != key:
+            P = self.ocp.params
+            extra = {"c": self.c} if P.exact else {}
+            self._p_val = P.join(x_g=goal, x_r=ref, q=self.q, r=self.r, w_N=self.params.terminal_weight, K=self.K,
+                                 **extra)
+            self._p_key = key
+        return self._p_val
 
     def _initial_guess(self, x0: np.ndarray, s0: np.ndarray, p: np.ndarray) -> np.ndarray:
         """Without a warm start: the mean rollout under the feedback law with v = 0 (no shooting defects), and
@@ -282,12 +288,15 @@ class ChanceConstrainedMPC:
                 lbg[self._rows_h[0]] = -np.inf
         else:
             # zero-order: Σ and the tightening along the previous plan, shifted (or along the initial guess)
-            if m.lin is not None and m.age <= N - 1:
-                V, J = (_shift_cols(a, m.age) for a in m.lin)
+            if warm and m.age == 1 and m.t_next is not None and not np.any(S0):
+                t = m.t_next.T  # the common case: computed by the last plan's covariance report
             else:
-                mu_bar, _, ct_bar = lay.split_w(w0)
-                V, J, _ = (np.asarray(a) for a in self._linearise(mu_bar, ct_bar[:self.n_u], p))
-            t = np.asarray(self._recurse(s0, V, J, p, self.c)[1]).T  # [N, n_u]
+                if warm and m.lin is not None:
+                    V, J = (_shift_cols(a, m.age) for a in m.lin)
+                else:
+                    mu_bar, _, ct_bar = lay.split_w(w0)
+                    V, J, _ = (np.asarray(a) for a in self._linearise(mu_bar, ct_bar[:self.n_u], p))
+                t = np.asarray(self._recurse(s0, V, J, p, self.c)[1]).T  # [N, n_u]
             if not np.all(np.isfinite(t)):
                 return fail("non_finite_model")
             lo_t, hi_t = lo + t, hi - t
@@ -309,7 +318,7 @@ class ChanceConstrainedMPC:
             return fail(why, res.raw_status, res.iterations, res.nlp_ms)
         mu, _, ct = lay.split_w(res.w)
         vt = ct[:self.n_u]
-        S, t, trq, U, V, J = split_report(self._report(mu, vt, p, s0, self.c), lay)
+        S, t, trq, U, V, J, t_next = split_report(self._report(mu, vt, p, s0, self.c), lay)
         if not (np.all(np.isfinite(V)) and np.all(np.isfinite(J)) and np.all(np.isfinite(S))):
             return fail("non_finite_model", res.raw_status, res.iterations, res.nlp_ms)
         cost = float(res.f) + (float(trq) if not lay.n_s else 0.0)
@@ -320,6 +329,7 @@ class ChanceConstrainedMPC:
                     solve_ms=1e3 * (time.perf_counter() - t0), nlp_ms=res.nlp_ms, cost=cost, goal_var=goal_var,
                     goal_uncertain=goal_flag, defect=defect)
         m.w, m.lam_x, m.lam_g, m.lin, m.plan, m.age = res.w, res.lam_x, res.lam_g, (V, J), plan, 0
+        m.t_next = t_next
         return plan
 
     def _feasible(self, g: np.ndarray, lbg: np.ndarray, ubg: np.ndarray, *, converged: bool, rti: bool

@@ -178,14 +178,15 @@ class Layout:
 
 
 def split_report(a: np.ndarray, lay: Layout) -> tuple[np.ndarray, ...]:
-    """The stacked output of ``report`` -> (vech Σ [n_s, N+1], t [n_u, N], trq, u [n_u, N], var [n_x, N], jac)."""
+    """The stacked output of ``report`` -> (vech Σ [n_s, N+1], t [n_u, N], trq, u [n_u, N], var [n_x, N], jac,
+    t_next [n_u, N])."""
     nx, nu, N = lay.n_x, lay.n_u, lay.N
     ns = nx * (nx + 1) // 2
     a = np.asarray(a, dtype=np.float64).reshape(-1)
-    sizes = [ns * (N + 1), nu * N, 1, nu * N, nx * N, nx * (nx + nu) * N]
+    sizes = [ns * (N + 1), nu * N, 1, nu * N, nx * N, nx * (nx + nu) * N, nu * N]
     parts = np.split(a, np.cumsum(sizes)[:-1])
-    shapes = [(N + 1, ns), (N, nu), None, (N, nu), (N, nx), (N, nx * (nx + nu))]
-    return tuple(parts[i][0] if shapes[i] is None else parts[i].reshape(shapes[i]).T for i in range(6))
+    shapes = [(N + 1, ns), (N, nu), None, (N, nu), (N, nx), (N, nx * (nx + nu)), (N, nu)]
+    return tuple(parts[i][0] if shapes[i] is None else parts[i].reshape(shapes[i]).T for i in range(7))
 
 
 def _shift_index(lay: Layout, k: int, n: int, shift) -> np.ndarray:
@@ -409,8 +410,11 @@ def _propagation(dyn: LatentDynamics, lay: Layout, par: ParamLayout, u_scale, me
     # both at once along a new plan (one call per control step)
     V1, J1, U1 = linearise(mu, vt, p)
     S1, t1, q1 = recurse(s0, V1, J1, p, c)
+    # the next step's zero-order tightening (plan shifted by one stage, Σ_0 = 0) in the same call
+    shift = lambda a: ca.horzcat(a[:, 1:], a[:, -1]) if N > 1 else a  # noqa: E731
+    _, t_next, _ = recurse(ca.MX.zeros(ns), shift(V1), shift(J1), p, c)
     # one stacked output: a single conversion per call in the control loop (split by ``split_report``)
     report = ca.Function("mpc_report", [mu, vt, p, s0, c],
-                         [ca.vertcat(ca.vec(S1), ca.vec(t1), q1, ca.vec(U1), ca.vec(V1), ca.vec(J1))],
+                         [ca.vertcat(ca.vec(S1), ca.vec(t1), q1, ca.vec(U1), ca.vec(V1), ca.vec(J1), ca.vec(t_next))],
                          ["mu", "vt", "p", "s0", "c"], ["stacked"])
     return linearise, recurse, report
