@@ -51,3 +51,15 @@ def test_when_override_is_misspelt_or_mistyped_expect_error_naming_the_key(prima
     with pytest.raises((ConfigCompositionException, ConfigKeyError, ValidationError)) as err:
         _compose(primary, [override])
     assert override.split("=")[0].split(".")[-1] in str(err.value) + str(err.value.__cause__)
+
+
+def test_planner_errors_keep_their_context_through_pickling():
+    import pickle
+
+    from tactrl.planning import PlannerConfigError, PlannerError, UnsupportedModelError
+
+    for err in (PlannerError("x", status="bad_file", path="/a"), UnsupportedModelError("y", found="MaternKernel"),
+                PlannerConfigError("z", key="planner.horizon")):
+        back = pickle.loads(pickle.dumps(err))
+        assert type(back) is type(err) and str(back) == str(err) and back.status == err.status
+        assert back.context == err.context
