@@ -116,7 +116,7 @@ class ChanceConstrainedMPC:
         self.u_scale = (hi - lo) / 2
         self.c = quantile(p.p_u, nu)
         t0 = time.perf_counter()
-        self.ocp: OCP = build_ocp(dyn, p, self.u_scale, expand=p.jit)
+        self.ocp: OCP = build_ocp(dyn, p, self.u_scale)
         tag = f"mpc_{p.mode}_{dyn.fingerprint[:10]}"
         # warm solver: the real-time iteration (fast) or IPOPT started from the shifted primal-dual plan; cold
         # solver: an episode's first solve, iterated further from a flat guess (the compiled library is shared)

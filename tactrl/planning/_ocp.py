@@ -243,16 +243,19 @@ class OCP:
     stage: ca.Function
 
 
-def build_ocp(dyn: LatentDynamics, params: MPCParams, u_scale: np.ndarray, *, expand: bool) -> OCP:
-    """Build the NLP of ``params.mode``; ``expand`` turns the model's MX graphs into SX (faster compiled)."""
+def build_ocp(dyn: LatentDynamics, params: MPCParams, u_scale: np.ndarray, *, expand_variance: bool = False) -> OCP:
+    """Build the NLP of ``params.mode``. ``expand_variance`` writes the GP variance as SX scalar operations
+    instead of MX matrix products: ~2 m² n_x lines of straight-line code per stage and far more in its
+    Hessian (measured, m = 100: gcc -O1 had not finished the exact-mode library after 25 minutes), so the
+    default keeps it in MX, compiled as loops over constant arrays."""
     exact = params.mode == "exact"
     nx, nu, N = dyn.n_x, dyn.n_u, params.horizon
     lay = Layout(nx, nu, N, exact)
     par = ParamLayout(nx, nu, exact)
     # the mean and its Jacobian cost O(m n_in) scalar operations: SX is fastest, in the VM and compiled; the
-    # variance costs O(m²) in dense products: MX keeps them as matrix operations unless compiling (expand)
+    # variance costs O(m²) in dense products: MX keeps them as matrix operations
     mean_f, jac_f = _sx(dyn.mean), _sx(dyn.jac)
-    var_f = _sx(dyn.var) if expand else dyn.var
+    var_f = _sx(dyn.var) if expand_variance else dyn.var
     usc = ca.DM(u_scale)
     # a typical one-step variance sets the scale of the Σ variables (keeps the NLP well scaled)
     sigma_scale = float(max(np.max(np.asarray(dyn.var(np.zeros(nx), np.zeros(nu)))), 1e-12)) * max(N, 1)
@@ -321,7 +324,7 @@ def build_ocp(dyn: LatentDynamics, params: MPCParams, u_scale: np.ndarray, *, ex
 
     # the propagation keeps the variance as MX matrix products: compiled, loops over constant arrays beat
     # 40k lines of straight-line SX (measured: same speed, a quarter of the compile time)
-    linearise, recurse, report = _propagation(dyn, lay, par, u_scale, mean_f, dyn.var, jac_f, expand)
+    linearise, recurse, report = _propagation(dyn, lay, par, u_scale, mean_f, dyn.var, jac_f)
     # a dynamically feasible initial guess for a solve without a warm start
     xs, vs, ps = ca.SX.sym("x", nx), ca.SX.sym("vt", nu), ca.SX.sym("p", par.size)
     Pr = par.split(ps)
@@ -359,8 +362,8 @@ def _cost(MU, SS, U, P, lay: Layout, sigma_scale: float, Sym):
     return cost
 
 
-def _propagation(dyn: LatentDynamics, lay: Layout, par: ParamLayout, u_scale, mean_f, var_f, jac_f,
-                 expand: bool) -> tuple[ca.Function, ca.Function]:
+def _propagation(dyn: LatentDynamics, lay: Layout, par: ParamLayout, u_scale, mean_f, var_f, jac_f
+                 ) -> tuple[ca.Function, ca.Function, ca.Function]:
     """Σ and the tightening along a given plan (eq. 3.10b, 3.12, 3.14), in two parts: ``linearise`` evaluates
     σ² and J at every stage of a plan (the costly part: one batched call per control step) and ``recurse``
     runs Σ_{i+1} = diag σ²_i + A_i Σ_i A_iᵀ from Σ_0 (cheap), so the zero-order step can reuse the values of

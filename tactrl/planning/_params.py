@@ -41,7 +41,7 @@ class MPCParams:
     cold_iter: int = 30  # SQP iterations of a solve without a warm start (the first of an episode)
     tol: float = 1e-6
     qpsol: str = "qrqp"  # the QP solver of sqpmethod
-    jit: bool = False  # compile the NLP to C (cached by a hash of the generated code)
+    jit: bool = False  # compile to C, cached by a hash of the code: the fast NLP and both modes' propagation
     jit_flags: list[str] = field(default_factory=lambda: ["-O1"])
     cache_dir: str | None = None  # None: $TACTRL_CACHE or ~/.cache/tactrl
     goal_var_ratio: float = 0.5  # flag a goal whose GP latent variance exceeds this fraction of the prior's

@@ -84,7 +84,9 @@ class NLPSolver:
         plugin, opts = self._options(ocp, params, warm_start)
         t0 = time.perf_counter()
         base = ca.nlpsol(name, plugin, ocp.nlp, opts)
-        if params.jit:
+        # the exact-mode NLP stays in CasADi's VM: compiled, its Hessian (MX products of the GP variance) ran no
+        # faster (28 vs 25 ms per call, m = 100) after a 17-minute gcc run; the fast mode gains ~5x
+        if params.jit and params.mode == "fast":
             base = self._compiled(base, ocp, plugin, opts, name, tag)
         self.build_s = time.perf_counter() - t0
         self.solver = base
