@@ -100,16 +100,21 @@ def gp_dynamics(exported: ExportedSVGP, n_x: int, *, input_shift: Any = None, in
 
 
 def latent_gp_dynamics(latent_gp: Any) -> LatentDynamics:
-    """Latent dynamics from a ``tactrl.models.LatentSVGP`` (or anything with its attributes): exports
-    ``.model``/``.likelihood`` in float64 and composes ``input_shift``, ``input_scale`` and
-    ``predicts_increment`` (CONTRACTS.md)."""
+    """Latent dynamics from a ``tactrl.models.LatentSVGP`` (or anything with its attributes): exports float64
+    copies of ``.model``/``.likelihood`` (the user's objects are left as they are) and composes
+    ``input_shift``, ``input_scale`` and ``predicts_increment`` (CONTRACTS.md)."""
+    import copy
+
     for name in ("model", "likelihood", "input_shift", "input_scale"):
         if not hasattr(latent_gp, name):
             raise PlannerConfigError(f"{type(latent_gp).__name__} has no attribute {name!r} (expected a LatentSVGP)",
                                      key=name)
     shift = _as_numpy(latent_gp.input_shift)
     scale = _as_numpy(latent_gp.input_scale)
-    exported = export_svgp(latent_gp.model, latent_gp.likelihood)
+    # CONTRACTS.md: the planner exports the float64 model (float32 gpytorch adds a 1e-4 jitter)
+    model = copy.deepcopy(latent_gp.model).double()
+    likelihood = copy.deepcopy(latent_gp.likelihood).double()
+    exported = export_svgp(model, likelihood)
     n_x = int(exported.n_out)
     return gp_dynamics(exported, n_x, input_shift=shift, input_scale=scale,
                        predicts_increment=bool(getattr(latent_gp, "predicts_increment", True)))

@@ -215,3 +215,26 @@ def test_when_forward_does_more_than_mean_and_kernel_expect_the_check_to_refuse(
     model.__class__ = Scaled
     with pytest.raises(UnsupportedModelError, match="forward"):
         export_svgp(model, lik)
+
+
+def test_latent_gp_dynamics_composes_the_input_map_and_the_increment():
+    from tactrl.planning import latent_gp_dynamics
+    from tactrl.planning.testing import SyntheticLatentGP
+
+    model, lik = make_svgp(4, 2, 12, seed=8, dtype=torch.float32)
+    shift, scale = np.array([0.1, -0.2, 0.0, 0.0]), np.array([1.0, 2.0, 0.05, 0.05])
+    lgp = SyntheticLatentGP(model, lik, shift, scale, predicts_increment=True)
+    dyn = latent_gp_dynamics(lgp)
+    assert next(model.parameters()).dtype == torch.float32  # the caller's model is left in float32
+    m64, l64 = model.double(), lik.double()
+    x, u = np.array([0.3, -0.4]), np.array([0.01, -0.02])
+    z = ((np.concatenate([x, u]) - shift) / scale)[None]
+    gm, gv, _ = _gpytorch(m64, l64, z)
+    np.testing.assert_allclose(np.asarray(dyn.mean(x, u)).ravel(), x + gm[0], atol=1e-9)
+    np.testing.assert_allclose(np.asarray(dyn.var(x, u)).ravel(), gv[0], atol=1e-9)
+    # d(x + g(z))/d[x, u] = [I 0] + ∂g/∂z diag(1/scale)
+    h = 1e-6
+    fd = np.stack([(np.asarray(dyn.mean(*np.split(np.concatenate([x, u]) + h * d, [2]))) -
+                    np.asarray(dyn.mean(*np.split(np.concatenate([x, u]) - h * d, [2])))).ravel() / (2 * h)
+                   for d in np.eye(4)], axis=1)
+    np.testing.assert_allclose(np.asarray(dyn.jac(x, u)), fd, atol=1e-6)

@@ -231,9 +231,12 @@ def main(argv: list[str] | None = None) -> int:
             emit(figure="solver_iterations", mode=mode, phase=phase,
                  median=float(np.median(t["iterations"][sl])) if t["iterations"][sl] else None)
         bad = [s for s in t["statuses"] if s in (PlanStatus.FALLBACK, PlanStatus.SAFE_STOP)]
-        res = closed_loop(planner, step, pairs, args.max_iterations, args.tolerance, np.random.default_rng(args.seed))
+        # §3.4.6's protocol: every MPC iteration runs its whole plan (receding="plan")
+        loop_planner = ChanceConstrainedMPC(dyn, MPCParams(**params, receding="plan"))
+        res = closed_loop(loop_planner, step, pairs, args.max_iterations, args.tolerance,
+                          np.random.default_rng(args.seed))
         final_err = [float(np.linalg.norm(r["final"] - r["goal"])) for r in res]
-        row = dict(figure="closed_loop", mode=mode, pairs=len(res), unit="fraction",
+        row = dict(figure="closed_loop", mode=mode, receding="plan", pairs=len(res), unit="fraction",
                    success_rate=round(float(np.mean([r["success"] for r in res])), 3),
                    max_iterations=args.max_iterations, tolerance=args.tolerance,
                    median_iterations=float(np.median([r["iterations"] for r in res])),
