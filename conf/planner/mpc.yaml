@@ -17,7 +17,7 @@ feedback_gain: null         # K of eq. 3.11, [n_u][n_x] m/s per latent unit; nul
 max_speed_m_per_s: 0.05     # = env.world.max_speed_m_per_s; the box |u_j| <= 0.05/sqrt(2) lies inside the speed disc
 sigma0: zero                # Σ_0 of eq. 3.15 (zero), or the encoder's covariance (filter)
 max_failures: 3             # consecutive failed solves before the safe stop (zero velocity)
-solver: null                # null: fast -> sqp (one real-time iteration), exact -> ipopt
+solver: null                # rti | sqp | ipopt; null: fast -> rti (one Gauss-Newton SQP step per control step), exact -> ipopt
 hessian: null               # null: fast -> gauss-newton, exact -> exact
 max_iter: null              # null: fast 1, exact 100
 cold_iter: 30               # SQP iterations of an episode's first (cold) solve

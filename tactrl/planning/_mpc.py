@@ -30,7 +30,7 @@ from ._dynamics import LatentDynamics
 from ._errors import PlannerConfigError
 from ._ocp import OCP, Layout, _unvech_np, build_ocp, quantile, split_report
 from ._params import MPCParams
-from ._solver import NLPSolver
+from ._solver import NLPSolver, RTISolver
 
 log = logging.getLogger(__name__)
 
@@ -120,15 +120,18 @@ class ChanceConstrainedMPC:
         tag = f"mpc_{p.mode}_{dyn.fingerprint[:10]}"
         # warm solver: the real-time iteration (fast) or IPOPT started from the shifted primal-dual plan; cold
         # solver: an episode's first solve, iterated further from a flat guess (the compiled library is shared)
-        self.solver = NLPSolver(self.ocp, p, name=f"mpc_{p.mode}", tag=tag, warm_start=True)
         if p.real_time_iteration:
             self.cold_solver = NLPSolver(self.ocp, p, name=f"mpc_{p.mode}_cold", tag=tag, max_iter=p.cold_iter)
         elif p.resolved_solver == "ipopt":
             self.cold_solver = NLPSolver(self.ocp, p, name=f"mpc_{p.mode}_cold", tag=tag)
+        if p.resolved_solver == "rti":
+            self.solver = RTISolver(self.ocp, p, self.cold_solver, tag=tag)
         else:
+            self.solver = NLPSolver(self.ocp, p, name=f"mpc_{p.mode}", tag=tag, warm_start=True)
+        if not (p.real_time_iteration or p.resolved_solver == "ipopt"):
             self.cold_solver = self.solver
         self._linearise, self._recurse, self._report = self.ocp.linearise, self.ocp.recurse, self.ocp.report
-        self.compile_info = dict(self.solver.compile_info or {})
+        self.compile_info = dict(self.solver.compile_info or self.cold_solver.compile_info or {})
         if p.jit:
             fns, info = compile_functions([self.ocp.linearise, self.ocp.recurse, self.ocp.report], tag=f"{tag}_prop",
                                           flags=p.jit_flags, cache_dir=p.cache_dir)

@@ -10,7 +10,7 @@ from ._errors import PlannerConfigError
 
 MODES = ("fast", "exact")
 RECEDING = ("first", "plan")
-SOLVERS = ("sqp", "ipopt")
+SOLVERS = ("rti", "sqp", "ipopt")
 HESSIANS = ("gauss-newton", "exact", "limited-memory")
 SIGMA0 = ("zero", "filter")
 
@@ -35,7 +35,7 @@ class MPCParams:
     u_upper: list[float] | None = None
     sigma0: str = "zero"  # Σ_0: "zero" (eq. 3.15) or "filter" (the encoder's covariance)
     max_failures: int = 3  # consecutive failed solves before the safe stop (zero velocity)
-    solver: str | None = None  # "sqp" | "ipopt"; None: fast -> sqp (real-time iteration), exact -> ipopt
+    solver: str | None = None  # "rti" | "sqp" | "ipopt"; None: fast -> rti, exact -> ipopt
     hessian: str | None = None  # "gauss-newton" | "exact" | "limited-memory"; None: fast GN, exact exact
     max_iter: int | None = None  # None: fast 1 (real-time iteration), exact 100
     cold_iter: int = 30  # SQP iterations of a solve without a warm start (the first of an episode)
@@ -80,6 +80,10 @@ class MPCParams:
             _check_choice(self, "solver", SOLVERS)
         if self.hessian is not None:
             _check_choice(self, "hessian", HESSIANS)
+        if self.resolved_solver == "rti" and (self.mode != "fast" or self.resolved_hessian != "gauss-newton"):
+            raise PlannerConfigError("the real-time iteration needs mode=fast and hessian=gauss-newton (a constant "
+                                     f"Hessian), got mode={self.mode!r}, hessian={self.resolved_hessian!r}",
+                                     key="planner.solver")
         if self.max_iter is not None:
             _check_int(self, "max_iter", 1)
         _check_int(self, "cold_iter", 1)
@@ -95,7 +99,7 @@ class MPCParams:
 
     @property
     def resolved_solver(self) -> str:
-        return self.solver or ("sqp" if self.mode == "fast" else "ipopt")
+        return self.solver or ("rti" if self.mode == "fast" else "ipopt")
 
     @property
     def resolved_hessian(self) -> str:
@@ -108,7 +112,7 @@ class MPCParams:
     @property
     def real_time_iteration(self) -> bool:
         """A few SQP steps per control step from the shifted warm start (defects closed over the next steps)."""
-        return self.resolved_solver == "sqp" and self.resolved_max_iter <= 3
+        return self.resolved_solver == "rti" or (self.resolved_solver == "sqp" and self.resolved_max_iter <= 3)
 
     @classmethod
     def from_mapping(cls, cfg: Any) -> MPCParams:

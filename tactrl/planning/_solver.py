@@ -78,9 +78,11 @@ class NLPSolver:
     def __init__(self, ocp: OCP, params: MPCParams, *, name: str = "mpc", tag: str = "mpc",
                  max_iter: int | None = None, warm_start: bool = False) -> None:
         self.params = params
-        self.kind = params.resolved_solver
+        self.kind = "sqp" if params.resolved_solver == "rti" else params.resolved_solver  # rti's cold solves
         self.max_iter = int(max_iter or params.resolved_max_iter)
         self.compile_info: dict[str, Any] | None = None
+        self.oracle = ca.Function(f"{tag}_nlp", [ocp.nlp["x"], ocp.nlp["p"]], [ocp.nlp["f"], ocp.nlp["g"]],
+                                  ["x", "p"], ["f", "g"])
         plugin, opts = self._options(ocp, params, warm_start)
         t0 = time.perf_counter()
         base = ca.nlpsol(name, plugin, ocp.nlp, opts)
@@ -126,7 +128,7 @@ class NLPSolver:
     def _compiled(self, base: ca.Function, ocp: OCP, plugin: str, opts: dict, name: str, tag: str) -> ca.Function:
         """Compile the oracle and the derivative functions the solver calls; rebuild the solver on them."""
         x, p = ocp.nlp["x"], ocp.nlp["p"]
-        oracle = ca.Function(f"{tag}_nlp", [x, p], [ocp.nlp["f"], ocp.nlp["g"]], ["x", "p"], ["f", "g"])
+        oracle = self.oracle
         if plugin == "sqpmethod":
             derivs = {"jac_fg": base.get_function("nlp_jac_fg")}
         else:
@@ -137,6 +139,7 @@ class NLPSolver:
                                            cache_dir=self.params.cache_dir)
         self.compile_info = info
         F = compiled[oracle.name()]
+        self.oracle = F
         fx, gx = F(x, p)
         new_opts = {k: v for k, v in opts.items() if k != "hess_lag"}
         new_opts["no_nlp_grad"] = True  # the oracle is compiled: no AD through it (lam_p is not asked for)
@@ -174,3 +177,66 @@ class NLPSolver:
             lam_g=np.asarray(r["lam_g"], dtype=np.float64).reshape(-1),
             f=float(r["f"]), g=np.asarray(r["g"], dtype=np.float64).reshape(-1),
             raw_status=raw, verdict=verdict, reason=reason, iterations=iters, nlp_ms=ms)
+
+
+class RTISolver:
+    """One Gauss-Newton SQP step per control step (the real-time iteration, Diehl et al.): linearise once at
+    the shifted warm start, solve the QP with CasADi's conic solver, take the full step.
+
+    It is sqpmethod with ``max_iter=1`` (it uses that solver's own Jacobian function, compiled with it) minus
+    the evaluations at the new iterate that sqpmethod spends on its convergence test. The cost is quadratic,
+    so its value there is exact from the QP; the constraints are reported linearised (the control rows are
+    linear, hence exact), and ``SolveResult.g``'s shooting gaps are those of the warm start, which this step
+    closes to first order. The Gauss-Newton Hessian depends on the parameters only: evaluated once per
+    parameter vector.
+    """
+
+    def __init__(self, ocp: OCP, params: MPCParams, base: NLPSolver, *, tag: str = "mpc") -> None:
+        if base.kind != "sqp" or ocp.gn_hessian is None:
+            raise ValueError("RTISolver needs an sqpmethod NLPSolver with the Gauss-Newton Hessian")
+        self.params = params
+        self.kind = "rti"
+        self.compile_info = base.compile_info
+        self.jac_fg = base.solver.get_function("nlp_jac_fg")
+        self.hess = base.solver.get_function("nlp_hess_l") if params.jit else ocp.gn_hessian
+        self.qp = ca.conic(f"{tag}_rti_qp", params.qpsol,
+                           {"h": self.hess.sparsity_out(0), "a": self.jac_fg.sparsity_out(3)}, _qp_options(params.qpsol))
+        self._lam_g0 = np.zeros(ocp.layout.n_g)
+        self._H: tuple[bytes, Any] | None = None
+        self._gap_rows = np.zeros(ocp.layout.n_g, dtype=bool)
+        self._gap_rows[ocp.layout.g_rows("gap_mu")] = True
+
+    def __call__(self, *, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
+                 ubg: np.ndarray, lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> SolveResult:
+        t0 = time.perf_counter()
+        n = len(x0)
+        try:
+            if self._H is None or self._H[0] != p.tobytes():
+                self._H = (p.tobytes(), self.hess(x0, p, 1.0, self._lam_g0))
+            f0, grad, g0, J = self.jac_fg(x0, p)
+            g0 = np.asarray(g0, dtype=np.float64).reshape(-1)
+            args = {"h": self._H[1], "g": grad, "a": J, "lba": lbg - g0, "uba": ubg - g0, "lbx": lbx - x0,
+                    "ubx": ubx - x0}
+            if lam_x0 is not None:
+                args["lam_x0"] = lam_x0
+            if lam_g0 is not None:
+                args["lam_a0"] = lam_g0
+            r = self.qp(**args)
+            st = self.qp.stats()
+            dx = np.asarray(r["x"], dtype=np.float64).reshape(-1)
+            w = x0 + dx
+            f = float(f0) + float(r["cost"])  # the QP model of a quadratic cost is the cost
+            g_lin = g0 + np.asarray(ca.mtimes(J, ca.DM(dx)), dtype=np.float64).reshape(-1)
+            g = np.where(self._gap_rows, g0, g_lin)
+        except RuntimeError as e:
+            ms = 1e3 * (time.perf_counter() - t0)
+            return SolveResult(np.full(n, np.nan), np.zeros(n), np.zeros(len(lbg)), np.nan,
+                               np.full(len(lbg), np.nan), f"exception: {str(e).splitlines()[-1][:200]}", "fail",
+                               "solver_error", 0, ms)
+        ok = bool(st.get("success", False))
+        return SolveResult(
+            w=w, lam_x=np.asarray(r["lam_x"], dtype=np.float64).reshape(-1),
+            lam_g=np.asarray(r["lam_a"], dtype=np.float64).reshape(-1), f=f, g=g,
+            raw_status=str(st.get("return_status", "")),
+            verdict="check" if ok else "fail", reason="real_time_iteration" if ok else "qp_failed", iterations=1,
+            nlp_ms=1e3 * (time.perf_counter() - t0))

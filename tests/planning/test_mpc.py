@@ -48,8 +48,9 @@ def lqr_reference(x0, goal, N, q, r, w_N, u_scale):
 def test_plan_matches_closed_form_lqr_on_a_linear_gaussian_system(mode, K):
     dyn = linear_gaussian_dynamics(A, B, C, W)
     N = 8
+    # fast: the cold solve (sqpmethod, Gauss-Newton) is exact in one step for linear dynamics and a quadratic cost
     p = MPCParams(mode=mode, horizon=N, state_weight=[1.0, 2.0], control_weight=[0.3, 0.1], terminal_weight=3.0,
-                  feedback_gain=K, max_speed_m_per_s=50.0, max_iter=None if mode == "exact" else 10)
+                  feedback_gain=K, max_speed_m_per_s=50.0)
     mpc = ChanceConstrainedMPC(dyn, p)
     x0, goal = np.array([1.0, -1.0]), np.array([0.2, 0.4])
     plan = mpc.solve(x0, goal)
@@ -66,6 +67,14 @@ def test_plan_matches_closed_form_lqr_on_a_linear_gaussian_system(mode, K):
         S = np.diag(W) + Acl @ S @ Acl.T
     np.testing.assert_allclose(plan.cov[N], S, atol=1e-10)
     assert np.all(np.abs(plan.u) < mpc.u_upper)  # the bounds were indeed inactive
+    # the warm path (fast: one real-time iteration; exact: warm-started IPOPT) from another state: for linear
+    # dynamics one Gauss-Newton step is exact, so it too meets the closed form
+    x1 = np.array([0.4, 0.3])
+    warm = mpc.solve(x1, goal)
+    assert warm.ok and warm.iterations <= (1 if mode == "fast" else 20)
+    mu1, U1 = lqr_reference(x1, goal, N, np.array([1.0, 2.0]), np.array([0.3, 0.1]), 3.0, mpc.u_scale)
+    np.testing.assert_allclose(warm.mean, mu1, atol=1e-6)
+    np.testing.assert_allclose(warm.u, U1, atol=1e-6)
 
 
 def _mc_violation_rate(p_u: float, runs: int = 4000, seed: int = 0):
@@ -225,6 +234,7 @@ def test_receding_plan_mode_follows_the_plan_then_replans():
     ({"state_weight": [-1.0]}, "planner.state_weight"),
     ({"u_lower": [0.1, 0.1]}, "planner.u_lower"),
     ({"solver": "snopt"}, "planner.solver"),
+    ({"mode": "exact", "solver": "rti"}, "planner.solver"),
     ({"goal_var_ratio": 0.0}, "planner.goal_var_ratio"),
 ])
 def test_when_setting_is_bad_expect_error_naming_the_key(kw, key):
