@@ -9,9 +9,18 @@ Control bounds: the cable env bounds the speed, ‖u‖ ≤ ``max_speed_m_per_s`
 eq. 3.14 need a polytope, so the planner uses the largest box inside that disc, |u_j| ≤ max_speed/√n_u
 (or an explicit ``u_lower``/``u_upper``). Every command leaves the planner finite and inside the box.
 
+Solvers: ``fast`` takes one Gauss-Newton SQP step per control step from the shifted primal-dual plan
+(the real-time iteration; an episode's first solve iterates ``cold_iter`` sqpmethod steps from a mean
+rollout); ``exact`` runs IPOPT with the exact Hessian, warm-started from the shifted plan with a small,
+adaptive barrier parameter.
+
 Failures: a solve that fails (status mapped in ``_solver.STATUS_MAP``; infeasible tightening; non-finite
 values) applies the previous plan shifted by one step (``FALLBACK``); after ``max_failures`` consecutive
 failures, or with no plan to fall back on, the command is zero velocity (``SAFE_STOP``).
+
+Deviations from eq. 3.15, each a setting: the cost adds the terminal term of eq. 3.1a (``terminal_weight``
+= 1; 0 gives eq. 3.15, whose v_{N−1} is then free), and the chance constraints use Φ⁻¹ of the Boole level
+per half-space (see ``_ocp``).
 """
 
 from __future__ import annotations
