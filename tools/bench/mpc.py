@@ -211,9 +211,11 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         planner = ChanceConstrainedMPC(dyn, MPCParams(**params))
         info = planner.compile_info
+        parts = [v for v in (info, info.get("propagation")) if v and "compile_s" in v]  # the exact NLP stays in the VM
         emit(figure="build_s", mode=mode, unit="s", value=round(time.perf_counter() - t0, 2), jit=args.jit,
-             compile_s=round(float(info.get("compile_s", 0.0)) + float(info.get("propagation", {}).get("compile_s", 0.0)), 2),
-             cached=bool(info.get("cached", False)) if args.jit else None)
+             compile_s=round(sum(float(v["compile_s"]) for v in parts), 2),
+             cached=all(v["cached"] for v in parts) if args.jit else None,
+             compiled=[Path(v["path"]).name for v in parts])
         t = time_mode(planner, system, step, x0_t, goal_t, args.timing_steps, np.random.default_rng(args.seed))
         for phase, sl in (("cold", slice(0, 1)), ("warm", slice(1, None))):
             for clock in ("wall", "cpu"):
