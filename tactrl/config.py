@@ -321,6 +321,8 @@ class CMAESSearchConfig:
 def register_search_configs(cs: ConfigStore) -> None:
     cs.store(group="search", name="more_schema", node=MORESearchConfig)
     cs.store(group="search", name="cmaes_schema", node=CMAESSearchConfig)
+# ---- planning ----
+from .planning import MPCParams  # noqa: E402  (conf/planner/mpc.yaml; checked again by MPCParams.__post_init__)
 
 
 _REGISTERED = False
@@ -346,6 +348,8 @@ def register_configs() -> ConfigStore:
         cs.store(name="train_world_model_schema", node=TrainWorldModelRecipeConfig)
         cs.store(name="train_latent_gp_schema", node=TrainLatentGPRecipeConfig)
         register_search_configs(cs)  # search
+        # ---- planning ----
+        cs.store(group="planner", name="mpc_schema", node=MPCParams)
         _REGISTERED = True
     return cs
 
@@ -360,6 +364,7 @@ __all__ = [
     "CollectConfig",
     "CollectRecipeConfig",
     "LoggerConfig",
+    "MPCParams",
     "RandomSectorsConfig",
     "RecorderConfig",
     "ReplayRecipeConfig",
