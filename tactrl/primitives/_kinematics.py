@@ -36,7 +36,11 @@ JACO_LINKS_M: tuple[float, float, float] = (0.4100, 0.3111, 0.2638)
 JACO_LIMITS_DEG: tuple[tuple[float, float], ...] = ((-43.0, 223.0), (-150.0, 150.0), (-115.0, 115.0))
 
 
-class KinematicsError(ValueError):
+class PrimitiveError(ValueError):
+    """Root of the primitives room's errors: bad input to kinematics, DMPs or perceptual coupling."""
+
+
+class KinematicsError(PrimitiveError):
     """A pose the arm cannot reach (out of the annulus, or past a joint limit); carries the offending pose."""
 
     def __init__(self, message: str, pose: np.ndarray | None = None) -> None:
