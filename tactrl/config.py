@@ -157,6 +157,7 @@ def register_configs() -> ConfigStore:
         cs.store(group="env", name="page_flip_schema", node=PageFlipEnvConfig)
         cs.store(name="flip_demos_schema", node=FlipDemosRecipeConfig)
         cs.store(name="replay_schema", node=ReplayRecipeConfig)
+        _register_page_learning(cs)  # page learning (issue 9)
         _REGISTERED = True
     return cs
 
@@ -174,3 +175,106 @@ __all__ = [
     "ReplayRecipeConfig",
     "register_configs",
 ]
+
+
+# ---- page learning (issue 9: DMPs, tactile rewards, perceptual coupling, flip_nominal / flip_adapt) ----
+from .primitives import CouplingParams, DMPParams  # noqa: E402
+
+
+@dataclass
+class NominalRewardWeightsConfig:
+    """alpha, sigma, lambda of eq. 2.16 / 2.18 / 2.20 for one page size (positive magnitudes; lambda per mm)."""
+
+    alpha: float = MISSING
+    sigma: float = MISSING
+    lam: float = MISSING
+
+
+@dataclass
+class NominalRewardConfig:
+    """``conf/reward/nominal.yaml``: eq. 2.15–2.20's weights per page size (calibrated, see the YAML)."""
+
+    phi_hz: float = 100.0  # §2.4.3: BioTac at 100 Hz
+    small: NominalRewardWeightsConfig = field(default_factory=NominalRewardWeightsConfig)
+    large: NominalRewardWeightsConfig = field(default_factory=NominalRewardWeightsConfig)
+
+
+@dataclass
+class FlipDemoConfig:
+    """The one demonstration a learning run starts from (§2.5.2: one warping demonstration per page size)."""
+
+    family: str = "warping"  # §2.4.4: learning starts from a warping demonstration
+    seed: int = 0  # which demonstration (fixed across trials: one human demonstration per page size)
+    params: DemoParams = field(default_factory=DemoParams)
+
+
+@dataclass
+class FlipLearningConfig:
+    """The search schedule and budget (§2.5.2) and the evaluation of the first and last policy."""
+
+    updates: int | None = None  # policy updates; None: the dissertation's count for the experiment (see the YAML)
+    initial_rollouts: int = 40  # §2.5.2: a pool of 40 rollouts from the initial distribution
+    rollouts_per_update: int = 5  # §2.5.2: then an update every five rollouts
+    batch: int = 10  # fig. 2.5: mean and variance per batch of 10 rollouts
+    eval_rollouts: int = 15  # table 2.1, figs. 2.7-2.8: 15 rollouts of the first and the last policy
+    exploration_rad: list[float] = field(default_factory=lambda: [0.04, 0.04, 0.04])
+    workers: int = 1  # rollouts in parallel worker processes (1: in this process)
+    progress: bool = True
+
+
+@dataclass
+class FlipNominalRecipeConfig:
+    """``conf/flip_nominal.yaml``: §2.5.2, a nominal flip learned from a warping demonstration by policy search."""
+
+    seed: int = 0
+    resume: bool = False
+    page: str = "large"  # "large" | "small"; one page size per run (-m page=small,large for both)
+    sensor_seed: int = 0  # the BioTac units (the same pair of sensors in every run of a study)
+    env: Any = MISSING
+    search: Any = MISSING
+    reward: NominalRewardConfig = field(default_factory=NominalRewardConfig)
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    demo: FlipDemoConfig = field(default_factory=FlipDemoConfig)
+    dmp: DMPParams = field(default_factory=DMPParams)
+    learning: FlipLearningConfig = field(default_factory=FlipLearningConfig)
+
+
+@dataclass
+class FlipAdaptConfig:
+    """The adaptation problem of §2.5.3 / §2.5.4."""
+
+    representation: str = "pca"  # "apical" (4-D) | "pca" (3-D); §2.5.4 uses pca
+    goal: str = "known"  # "known" (§2.5.3: the small-page demonstration's goal) | "learned" (§2.5.4: + goal y)
+    page: str = "small"  # the novel context (§2.5.3-2.5.4: small pages)
+    coupling: CouplingParams = field(default_factory=CouplingParams)
+    coupling_exploration_rad: float = 0.03  # 1-sd coupling weight x 1-sd channel deviation -> ~this joint offset
+    goal_std_m: float = 0.03  # initial sd of the goal y (m); the world's small/large goals lie ~60 mm apart
+    study: bool = True  # fig. 2.9: reward distributions of six trajectories under both representations
+    study_rollouts: int = 15  # §2.5.3: 15 rollouts of each of six trajectories
+
+
+@dataclass
+class FlipAdaptRecipeConfig:
+    """``conf/flip_adapt.yaml``: §2.5.3–2.5.4, a large-page nominal adapted to small pages by perceptual coupling."""
+
+    seed: int = 0
+    resume: bool = False
+    nominal: str = MISSING  # a flip_nominal run folder (its large-page nominal)
+    reference: str | None = None  # optional: a flip_nominal run on the novel page (the "ideal" of figs. 2.13-2.14)
+    env: Any = MISSING
+    search: Any = MISSING
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    adapt: FlipAdaptConfig = field(default_factory=FlipAdaptConfig)
+    learning: FlipLearningConfig = field(default_factory=FlipLearningConfig)
+
+
+def _register_page_learning(cs: ConfigStore) -> None:
+    cs.store(group="reward", name="nominal_reward_schema", node=NominalRewardConfig)
+    cs.store(name="flip_nominal_schema", node=FlipNominalRecipeConfig)
+    cs.store(name="flip_adapt_schema", node=FlipAdaptRecipeConfig)
+
+
+__all__ += ["FlipAdaptConfig", "FlipAdaptRecipeConfig", "FlipDemoConfig", "FlipLearningConfig", "FlipNominalRecipeConfig",
+            "NominalRewardConfig", "NominalRewardWeightsConfig"]

@@ -7,8 +7,8 @@ per rollout (Gamma_1 + Gamma_2)^2 (eq. 2.17), (Lambda_1 + Lambda_2)^2 (eq. 2.19)
 alpha, sigma, lambda per page with :func:`tactrl.rewards.calibrate_nominal_weights` (the rule is in
 ``tactrl/rewards/_nominal.py``). Prints one JSON line per page and family (the statistics), one per page with
 the weights, the reward terms each family then gets, and the same with §2.5.2's printed weights for
-comparison; ``--write`` rewrites ``conf/reward/nominal_<page>.yaml`` with the numbers and the statistics in a
-comment.
+comparison; ``--write`` rewrites ``conf/reward/nominal.yaml`` with the numbers and the statistics in a comment
+(run it with both pages).
 """
 
 from __future__ import annotations
@@ -42,8 +42,9 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--pages", nargs="+", default=["small", "large"])
     ap.add_argument("--marker-share", type=float, default=0.25)
-    ap.add_argument("--write", action="store_true", help="rewrite conf/reward/nominal_<page>.yaml")
+    ap.add_argument("--write", action="store_true", help="rewrite conf/reward/nominal.yaml (both pages)")
     args = ap.parse_args()
+    results = {}
     for pi, page in enumerate(args.pages):
         env = PageFlipEnv(page=page, seed=args.seed + 1000 * pi)
         stats, raw = {}, {}
@@ -51,9 +52,9 @@ def main() -> None:
         for fi, family in enumerate(FAMILIES):
             demos = make_demonstrations(family, args.rollouts, env.geometry, env.arm,
                                         seed=args.seed * 7919 + 100 * pi + fi)
-            rows = [traces(rollout_demo(env, d)) for d in demos]
-            raw[family] = [np.stack(x) for x in zip(*rows)]
-            s = DemoRewardStats.from_traces(*raw[family])
+            raw[family] = [traces(rollout_demo(env, d)) for d in demos]  # rollouts differ in length
+            per = [DemoRewardStats.from_traces(*r) for r in raw[family]]
+            s = DemoRewardStats(*(np.array([getattr(x, k) for x in per]) for k in ("gamma_sq", "lam_sq", "binder_mm")))
             stats[family] = s
             print(json.dumps({"page": page, "family": family, "rollouts": args.rollouts,
                               "gamma_sum_sq_mean": float(s.gamma_sq.mean()), "lambda_sum_sq_mean": float(s.lam_sq.mean()),
@@ -65,34 +66,38 @@ def main() -> None:
         for label, weights in (("calibrated", w), ("paper", PAPER[page])):
             terms[label] = {}
             for family in FAMILIES:
-                r = nominal_reward(*raw[family], weights)
-                terms[label][family] = {k: float(getattr(r, k).mean()) for k in ("total", "pdc", "electrode", "markers")}
+                rs = [nominal_reward(*r, weights) for r in raw[family]]
+                terms[label][family] = {k: float(np.mean([getattr(r, k) for r in rs]))
+                                        for k in ("total", "pdc", "electrode", "markers")}
         print(json.dumps({"page": page, "alpha": w.alpha, "sigma": w.sigma, "lam": w.lam, "phi_hz": w.phi_hz,
                           "terms": terms, "wall_s": time.perf_counter() - t0}), flush=True)
-        if args.write:
-            write_conf(page, w, stats, terms["calibrated"], args)
+        results[page] = (w, stats, terms)
+    if args.write:
+        write_conf(results, args)
 
 
-def write_conf(page: str, w: NominalRewardWeights, stats: dict, terms: dict, args) -> None:
+def write_conf(results: dict, args) -> None:
     lines = [
-        f"# Nominal-learning reward (eq. 2.15-2.20) for the {page} page. Schema: tactrl.config.NominalRewardConfig.",
-        "# Calibrated by tools/calibrate_flip_reward.py (rule: tactrl/rewards/_nominal.py): the warping demos' P_dc and",
-        "# electrode terms -1 each on average, the aggressive demos' binder drag costs "
-        f"{args.marker_share:g} of their sum.",
-        f"# Measured ({args.rollouts} rollouts per family, seed {args.seed}; Gamma, Lambda in counts/Hz, D in mm):",
+        "# Nominal-learning reward (eq. 2.15-2.20), per page size. Schema: tactrl.config.NominalRewardConfig.",
+        "# Calibrated by tools/calibrate_flip_reward.py --write (rule: tactrl/rewards/_nominal.py): per page, the warping",
+        "# demos' P_dc and electrode terms are -1 each on average, and the aggressive demos' binder drag (the largest any",
+        f"# family makes) costs {args.marker_share:g} of their sum. Gamma, Lambda in counts/Hz (eq. 2.17/2.19 as printed), D in mm.",
+        f"# Measured ({args.rollouts} rollouts per family, seed {args.seed}) -> mean reward terms with these weights:",
     ]
-    for family, s in stats.items():
-        t = terms[family]
-        lines.append(f"#   {family:13s} mean (G1+G2)^2 {s.gamma_sq.mean():.4f}  (L1+L2)^2 {s.lam_sq.mean():.4f}  "
-                     f"D {s.binder_mm.mean():5.1f} mm -> R_Pdc {t['pdc']:.2f} R_E {t['electrode']:.2f} "
-                     f"R_markers {t['markers']:.2f}")
-    p = PAPER[page]
-    lines += [f"# §2.5.2 printed alpha {p.alpha}, sigma {p.sigma}, lambda {p.lam}: tuned to the real BioTac's counts,",
-              "# they make the simulated tactile terms ~1e-3 of the marker term (see tactrl/rewards/_nominal.py).",
+    for page, (w, stats, terms) in results.items():
+        for family, s in stats.items():
+            t = terms["calibrated"][family]
+            lines.append(f"#   {page:5s} {family:13s} (G1+G2)^2 {s.gamma_sq.mean():.4f}  (L1+L2)^2 {s.lam_sq.mean():.4f}  "
+                         f"D {s.binder_mm.mean():5.1f} mm -> R_Pdc {t['pdc']:6.2f}  R_E {t['electrode']:6.2f}  "
+                         f"R_markers {t['markers']:6.2f}")
+    lines += ["# §2.5.2 printed alpha 0.0075, sigma 0.0125 (large) / 0.05 (small), lambda 2.5: tuned to the real BioTac's",
+              "# counts, they make the simulated tactile terms ~1e-3 of the marker term (tactrl/rewards/_nominal.py).",
               "defaults:", "  - nominal_reward_schema", "  - _self_", "",
-              f"alpha: {w.alpha:.6g}", f"sigma: {w.sigma:.6g}", f"lam: {w.lam:.6g}           # per mm of binder displacement",
-              f"phi_hz: {w.phi_hz:g}          # §2.4.3: BioTac at 100 Hz"]
-    path = ROOT / "conf" / "reward" / f"nominal_{page}.yaml"
+              f"phi_hz: {next(iter(results.values()))[0].phi_hz:g}              # §2.4.3: BioTac P_dc and electrodes at 100 Hz"]
+    for page, (w, _, _) in results.items():
+        lines += [f"{page}:", f"  alpha: {w.alpha:.6g}", f"  sigma: {w.sigma:.6g}",
+                  f"  lam: {w.lam:.6g}              # per mm of binder displacement"]
+    path = ROOT / "conf" / "reward" / "nominal.yaml"
     path.write_text("\n".join(lines) + "\n")
     print(json.dumps({"wrote": str(path)}))
 

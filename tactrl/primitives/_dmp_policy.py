@@ -40,11 +40,24 @@ class DMPPolicy(TensorDictModule):
     """Open-loop DMP: reads ``("time","sim")``, writes ``"action"``. ``targets`` ``[steps, J]`` (float32 rad) is
     the whole trajectory, for a rollout path that takes all targets at once."""
 
-    def __init__(self, dmp: DMP, steps: int, step_s: float) -> None:
-        targets, clipped = dmp.targets(int(steps), float(step_s))
+    def __init__(self, dmp: DMP | None, steps: int, step_s: float, targets: np.ndarray | None = None,
+                 clipped: int = 0) -> None:
+        if targets is None:
+            if dmp is None:
+                raise DMPError("DMPPolicy needs a DMP or precomputed targets")
+            targets, clipped = dmp.targets(int(steps), float(step_s))
+        elif np.asarray(targets).shape[0] != int(steps):
+            raise DMPError(f"targets must hold {int(steps)} steps, got {np.asarray(targets).shape[0]}")
         super().__init__(DMPCommand(targets, step_s), in_keys=[("time", "sim")], out_keys=["action"])
         self.dmp = dmp
-        self.clipped = clipped
+        self.clipped = int(clipped)
+
+    @classmethod
+    def from_targets(cls, targets: np.ndarray, step_s: float, clipped: int = 0) -> "DMPPolicy":
+        """A policy playing precomputed targets ``[steps, J]`` (rad; e.g. one row of a batched
+        :meth:`DMP.targets`)."""
+        targets = np.asarray(targets)
+        return cls(None, targets.shape[0], step_s, targets=targets, clipped=clipped)
 
     @property
     def targets(self) -> np.ndarray:

@@ -31,7 +31,7 @@ sensors' counts; ours are re-derived from measured demonstration statistics (:fu
    demonstrations' tactile penalty: "considered but not heavily weighted" — removing the warping spikes is
    worth more than four such drags.
 
-The calibrated numbers live in ``conf/reward/nominal_<page>.yaml`` with the measured statistics in a comment.
+The calibrated numbers live in ``conf/reward/nominal.yaml`` with the measured statistics in a comment.
 """
 
 from __future__ import annotations

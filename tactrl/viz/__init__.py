@@ -1,6 +1,10 @@
 """Plots people would rather look at than numbers (saved as PNG under a run's plots/)."""
 
 from ._cable import plot_cable_coverage, plot_marker_fields
+from ._learning import (plot_learning_curves, plot_nominal_before_after, plot_paths, plot_reward_boxes,
+                        plot_trace_distributions)
 from ._page import plot_binder_displacement, plot_tuft_traces
 
 __all__ = ["plot_binder_displacement", "plot_cable_coverage", "plot_marker_fields", "plot_tuft_traces"]
+__all__ += ["plot_learning_curves", "plot_nominal_before_after", "plot_paths", "plot_reward_boxes",
+            "plot_trace_distributions"]

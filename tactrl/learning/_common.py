@@ -1,0 +1,111 @@
+"""Pieces both page-learning jobs use: seeds, the search, the initial covariance, episode summaries."""
+
+from __future__ import annotations
+
+import inspect
+import logging
+from typing import Any
+
+import numpy as np
+from hydra.utils import get_class
+from omegaconf import DictConfig, OmegaConf
+
+from ..data import flip_metrics
+from ..primitives import DMP
+from ._episodes import Episode
+from ._errors import LearningError
+
+log = logging.getLogger(__name__)
+
+LEARNING_STREAM, EVAL_STREAM, STUDY_STREAM = 1, 2, 3
+SUMMARY_METRICS = ("max_dpdc", "max_delectrode", "binder_displacement_mm", "final_page_angle_deg")
+
+
+def rollout_seed(seed: int, stream: int, index: int) -> int:
+    """The reset seed of rollout ``index`` of a run seeded ``seed`` in ``stream`` (learning, evaluation, study):
+    a function of the index alone, so a resumed run replays exactly the rollouts it would have run."""
+    return int(np.random.SeedSequence([int(seed) & (2**63 - 1), int(stream), int(index)]).generate_state(1, np.uint64)[0]
+               & np.uint64(2**63 - 1))
+
+
+def updates_to_rollouts(updates: int, initial: int, per_update: int) -> int:
+    """Rollouts for ``updates`` policy updates: the first after the initial pool, then one per ``per_update``."""
+    if updates < 1:
+        raise LearningError(f"learning.updates must be >= 1, got {updates}", "learning.updates")
+    return int(initial) + int(per_update) * (int(updates) - 1)
+
+
+def weight_responses(dmp: DMP, steps: int, step_s: float) -> np.ndarray:
+    """Peak joint excursion (rad) per unit of each weight ``[J, N]``: the DMP is linear in its weights, so the
+    trajectory moves by w * Y_ji(t) when weight (j, i) moves by w; this is max_t |Y_ji(t)|."""
+    j, n = dmp.weights.shape
+    basis = np.zeros((j * n, j, n))
+    basis[np.arange(j * n), np.repeat(np.arange(j), n), np.tile(np.arange(n), j)] = 1.0
+    y, _ = dmp.integrate(steps, step_s, weights=basis + dmp.weights)
+    y0, _ = dmp.integrate(steps, step_s)
+    resp = np.abs(y - y0).max(axis=1)  # [J*N, J]
+    return resp[np.arange(j * n), np.repeat(np.arange(j), n)].reshape(j, n)
+
+
+def exploration_cov(dmp: DMP, steps: int, step_s: float, exploration_rad: list[float]) -> np.ndarray:
+    """§2.5.2's diagonal initial covariance "tuned based on preliminary data": each weight's standard deviation
+    is the one that moves its joint's trajectory by ``exploration_rad[j]`` at most (its peak response), so every
+    joint is explored by a set angle whatever its weights' scale — a weight the trajectory barely feels gets a
+    wide spread, a sensitive one a narrow one (§2.5.2 widened the covariance where joints were sensitive; the
+    scales per joint are the tuning knob, ``learning.exploration_rad``)."""
+    delta = np.asarray(exploration_rad, dtype=np.float64)
+    if delta.shape != (dmp.n_joints,) or not (np.isfinite(delta).all() and (delta > 0).all()):
+        raise LearningError(f"learning.exploration_rad must be {dmp.n_joints} positive angles (rad), got "
+                            f"{list(np.atleast_1d(delta))}", "learning.exploration_rad")
+    resp = weight_responses(dmp, steps, step_s)
+    sd = delta[:, None] / np.maximum(resp, 1e-9)
+    return np.diag((sd**2).reshape(-1))
+
+
+def make_search(cfg_search: DictConfig, mean: np.ndarray, cov: np.ndarray, seed: int):
+    """Instantiate the configured search (``_target_`` e.g. ``tactrl.search.MORE``) with the initial N(mean, cov)
+    and the run's seed; the rest of ``cfg_search`` are the search's own keyword arguments."""
+    options = OmegaConf.to_container(cfg_search, resolve=True)
+    target = options.pop("_target_", None)
+    if not target:
+        raise LearningError("search: the config needs a _target_ (e.g. tactrl.search.MORE)", "search._target_")
+    cls = get_class(target)
+    params = inspect.signature(cls).parameters
+    if "seed" in params and "seed" not in options:
+        options["seed"] = int(seed)
+    first = next(iter(params))  # MORE(mean, cov, ...), CMAES(mean, cov_or_sigma, ...)
+    second = list(params)[1]
+    return cls(**{first: mean, second: cov}, **options)
+
+
+def search_fingerprint(search: Any, cfg_search: DictConfig) -> dict:
+    """What a resume must agree on about the search: its class and settings."""
+    config = getattr(search, "config", None)
+    out = {"target": str(cfg_search.get("_target_"))}
+    if isinstance(config, dict):
+        out.update({k: v for k, v in config.items() if isinstance(v, (int, float, str, bool, type(None), list))})
+    else:
+        out.update({k: v for k, v in OmegaConf.to_container(cfg_search, resolve=True).items() if k != "_target_"})
+    return out
+
+
+def summarise_episodes(episodes: list[Episode], rewards: np.ndarray, step_s: float, move_s: float) -> dict[str, float]:
+    """``reward_mean`` and the flip_demos figures (:func:`tactrl.data.flip_metrics`) averaged over ``episodes``,
+    with their standard deviations."""
+    rows = [flip_metrics(ep.flip_traces(step_s), move_s) for ep in episodes]
+    out: dict[str, float] = {"reward_mean": float(np.mean(rewards)), "reward_std": float(np.std(rewards)),
+                             "rollouts": len(episodes)}
+    for k in SUMMARY_METRICS:
+        v = np.array([r[k] for r in rows])
+        out[k] = float(v.mean())
+        out[f"{k}_std"] = float(v.std())
+    for k in ("max_dpdc_late", "max_delectrode_late"):
+        out[k] = float(np.mean([r[k] for r in rows]))
+    out["truncated"] = int(sum(ep.truncated for ep in episodes))
+    return out
+
+
+def check_choice(value: str, allowed: tuple[str, ...], key: str) -> str:
+    if value not in allowed:
+        raise LearningError(f"{key} must be one of {list(allowed)}, got {value!r}", key)
+    return value

@@ -1,0 +1,214 @@
+"""The flip_nominal job (dissertation §2.4.4, §2.5.2): from a warping demonstration's DMP, policy search under the
+tactile + binder reward (eq. 2.15–2.20) learns a nominal page flip for one page size.
+
+theta -> the 30 DMP weights (3 joints x 10 kernels, joint-major); the start is the env's home pose, the goal the
+demonstration's end (fixed: learning shapes the path, the page always ends flipped). Rollouts are open loop:
+the whole joint-target trajectory of a sample is computed at once (:meth:`tactrl.primitives.DMP.targets`) and
+played in :class:`tactrl.envs.PageFlipEnv` step by step.
+
+The first and the last policy are each evaluated by ``eval_rollouts`` rollouts of their mean (the DMP the
+search would deploy; the same reset seeds for both, so before/after differ only by the policy). The world's
+physics is deterministic, so those rollouts differ only in sensor noise: the binder displacement of one policy
+has (near) zero spread in simulation, unlike table 2.1's.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from hydra.utils import instantiate
+from omegaconf import DictConfig, OmegaConf
+
+from ..data import open_configured_recorder
+from ..primitives import DMP, DMPParams, DMPPolicy, DemoParams, make_demonstrations
+from ..rewards import FeatureMoments, NominalRewardWeights, nominal_reward, tared_features
+from ..runs import RunDir
+from ._common import (EVAL_STREAM, LEARNING_STREAM, check_choice, exploration_cov, make_search, rollout_seed,
+                      search_fingerprint, summarise_episodes, updates_to_rollouts)
+from ._episodes import Episode, run_episode
+from ._errors import LearningError
+from ._loop import EpisodicSearch, Schedule
+from ._skill import save_traces, write_skill
+
+log = logging.getLogger(__name__)
+
+PAGES = ("small", "large")
+PAPER_UPDATES = {"small": 25, "large": 41}  # §2.5.2 / fig. 2.5: 25 (small) and 41 (large) policy updates
+
+
+class NominalEvaluator:
+    """Rolls out DMP weight samples ``[n, 30]`` and scores them by eq. 2.15; accumulates the tared tuft features
+    of every rollout (the normalisation data of §2.4.6) — its state is checkpointed with the search."""
+
+    def __init__(self, env, dmp: DMP, steps: int, weights: NominalRewardWeights, seed: int, recorder=None) -> None:
+        self.env, self.dmp, self.steps, self.weights, self.seed = env, dmp, int(steps), weights, int(seed)
+        self.step_s = float(env.world.step_s)
+        self.recorder = recorder
+        self.moments = FeatureMoments()
+
+    def rollouts(self, thetas: np.ndarray, seeds: list[int], accumulate: bool) -> tuple[list[Episode], Any]:
+        thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
+        w = thetas.reshape(thetas.shape[0], *self.dmp.weights.shape)
+        targets, _ = self.dmp.targets(self.steps, self.step_s, weights=w)
+        episodes = []
+        for i, seed in enumerate(seeds):
+            q, clipped = self.dmp.clip(targets[i])
+            ep = run_episode(self.env, DMPPolicy.from_targets(q, self.step_s, clipped), self.steps, seed, self.recorder)
+            if accumulate:
+                self.moments.add(tared_features(ep.pdc, ep.electrodes))
+            episodes.append(ep)
+        stack = lambda name: np.stack([getattr(ep, name) for ep in episodes])  # noqa: E731
+        reward = nominal_reward(stack("pdc"), stack("electrodes"), stack("binder_markers"), self.weights)
+        return episodes, reward
+
+    def __call__(self, samples: np.ndarray, first: int):
+        seeds = [rollout_seed(self.seed, LEARNING_STREAM, first + i) for i in range(len(samples))]
+        episodes, r = self.rollouts(samples, seeds, accumulate=True)
+        records = []
+        for i, ep in enumerate(episodes):
+            records.append({"pdc": float(r.pdc[i]), "electrode": float(r.electrode[i]), "markers": float(r.markers[i]),
+                            "binder_mm": float(r.binder_mm[i]), "gamma": float(r.gamma[i].sum()),
+                            "lambda": float(r.lam[i].sum()), "final_page_angle_deg": float(np.degrees(ep.page_angle[-1])),
+                            "clipped": float(ep.clipped), "truncated": float(ep.truncated)})
+        return r.total, records, sum(ep.sim_s for ep in episodes), sum(ep.wall_s for ep in episodes)
+
+    def state_dict(self) -> dict:
+        return {"moments": self.moments.state_dict()}
+
+    def load_state_dict(self, d: dict) -> None:
+        self.moments = FeatureMoments.from_state_dict(d["moments"])
+
+
+def reward_weights(cfg: DictConfig, page: str) -> NominalRewardWeights:
+    w = cfg.reward[page]
+    return NominalRewardWeights(alpha=float(w.alpha), sigma=float(w.sigma), lam=float(w.lam), phi_hz=float(cfg.reward.phi_hz))
+
+
+def demo_dmp(cfg: DictConfig, env) -> tuple[DMP, Any]:
+    """The demonstration of ``cfg.demo`` on ``env``'s page and its fitted DMP (eq. 2.6; tau = the movement's
+    duration, goal = its end, joint limits = the arm's)."""
+    demo_params = DemoParams(**{k: (tuple(v) if isinstance(v, list) else v)
+                                for k, v in OmegaConf.to_container(cfg.demo.params, resolve=True).items()})
+    demo = make_demonstrations(str(cfg.demo.family), 1, env.geometry, env.arm, seed=int(cfg.demo.seed),
+                               params=demo_params)[0]
+    params = DMPParams(**OmegaConf.to_container(cfg.dmp, resolve=True))
+    dmp = DMP.fit(demo.t_s, demo.joints, tau_s=demo.move_s, params=params, limits=env.arm.limits)
+    return dmp.with_start(env.home_joints), demo
+
+
+def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
+    """Run the flip_nominal recipe in ``run_dir``; returns (and writes) ``summary.json``."""
+    from ..viz import plot_learning_curves, plot_nominal_before_after
+
+    run = RunDir(run_dir)
+    page = check_choice(str(cfg.page), PAGES, "page")
+    check_choice(str(cfg.demo.family), ("semi_circular", "warping", "aggressive"), "demo.family")
+    lc = cfg.learning
+    updates = PAPER_UPDATES[page] if lc.updates is None else int(lc.updates)
+    total = updates_to_rollouts(updates, int(lc.initial_rollouts), int(lc.rollouts_per_update))
+    if int(lc.eval_rollouts) < 1 or int(lc.batch) < 1:
+        raise LearningError("learning.eval_rollouts and learning.batch must be >= 1", "learning")
+    if int(lc.workers) != 1:
+        raise LearningError("learning.workers: parallel rollout workers are not available yet (use 1)", "learning.workers")
+    weights = reward_weights(cfg, page)
+    env = instantiate(cfg.env, page=page, seed=int(cfg.sensor_seed), _convert_="object")
+    recorder = None
+    try:
+        steps = int(env.world.episode_steps)
+        step_s = float(env.world.step_s)
+        dmp, demo = demo_dmp(cfg, env)
+        theta0 = dmp.theta
+        cov0 = exploration_cov(dmp, steps, step_s, list(lc.exploration_rad))
+        search = make_search(cfg.search, theta0, cov0, int(cfg.seed))
+        recorder = _recorder(cfg, run, env, page)
+        evaluator = NominalEvaluator(env, dmp, steps, weights, int(cfg.seed), recorder)
+        logger = run.logger(cfg.logger.kind)
+        fingerprint = {"recipe": "flip_nominal", "page": page, "seed": int(cfg.seed), "sensor_seed": int(cfg.sensor_seed),
+                       "dims": int(theta0.size), "search": search_fingerprint(search, cfg.search),
+                       "reward": {"alpha": weights.alpha, "sigma": weights.sigma, "lam": weights.lam},
+                       "schedule": {"total": total, "initial": int(lc.initial_rollouts),
+                                    "per_update": int(lc.rollouts_per_update)},
+                       "theta0": theta0.tolist(), "steps": steps}
+        loop = EpisodicSearch(search, evaluator, Schedule(total, int(lc.initial_rollouts), int(lc.rollouts_per_update)),
+                              run.checkpoints / "search.pt", fingerprint, state=evaluator, logger=logger,
+                              progress=bool(lc.progress), prefix=f"nominal_{page}")
+        resumed = loop.restore(bool(cfg.resume))
+        t_start = time.perf_counter()
+        history = loop.run()
+        # the first and the last policy: the mean of the initial and of the final distribution
+        eval_seeds = [rollout_seed(int(cfg.seed), EVAL_STREAM, i) for i in range(int(lc.eval_rollouts))]
+        ep0, r0 = evaluator.rollouts(theta0[None].repeat(len(eval_seeds), 0), eval_seeds, accumulate=False)
+        theta1 = np.asarray(search.mean, dtype=np.float64)
+        ep1, r1 = evaluator.rollouts(theta1[None].repeat(len(eval_seeds), 0), eval_seeds, accumulate=False)
+        eval_sim = sum(ep.sim_s for ep in ep0 + ep1)
+        eval_wall = sum(ep.wall_s for ep in ep0 + ep1)
+        learned = dmp.with_theta(theta1)
+        initial = summarise_episodes(ep0, r0.total, step_s, dmp.tau_s)
+        final = summarise_episodes(ep1, r1.total, step_s, dmp.tau_s)
+        for part, r in (("initial", r0), ("final", r1)):
+            d = initial if part == "initial" else final
+            d.update(reward_pdc=float(r.pdc.mean()), reward_electrode=float(r.electrode.mean()),
+                     reward_markers=float(r.markers.mean()))
+        for part, eps in (("initial", ep0), ("final", ep1)):
+            save_traces(run.root / "traces" / f"{part}.npz", pdc=np.stack([e.pdc for e in eps]),
+                        electrodes=np.stack([e.electrodes for e in eps]),
+                        binder_markers=np.stack([e.binder_markers for e in eps]),
+                        page_angle=np.stack([e.page_angle for e in eps]), pinch=np.stack([e.pinch for e in eps]),
+                        joints=np.stack([e.joints for e in eps]))
+        goal_pose = env.arm.fk(learned.goal)
+        write_skill(run.root, page, int(cfg.sensor_seed), step_s, steps, learned, goal_pose, evaluator.moments,
+                    "traces/final.npz", OmegaConf.to_container(cfg, resolve=True))
+        sim_s, wall_s = history.sim_s + eval_sim, history.wall_s + eval_wall
+        curve = history.learning_curve(int(lc.batch))
+        summary: dict[str, Any] = {
+            "page": page, "seed": int(cfg.seed), "search": str(cfg.search.get("_target_")), "dims": int(theta0.size),
+            "updates": updates, "rollouts": history.rollouts, "resumed": resumed,
+            "learning_curve": curve,
+            "reward_components": {k: history.batched(k, int(lc.batch)) for k in ("pdc", "electrode", "markers")},
+            "binder_curve_mm": history.batched("binder_mm", int(lc.batch)),
+            "initial": initial, "final": final,
+            "realtime_factor": sim_s / wall_s if wall_s > 0 else float("nan"),
+            "sim_seconds": sim_s, "rollout_wall_seconds": wall_s, "wall_seconds": time.perf_counter() - t_start,
+            "reward_weights": {"alpha": weights.alpha, "sigma": weights.sigma, "lam": weights.lam,
+                               "phi_hz": weights.phi_hz},
+            "demo": {"family": str(cfg.demo.family), "seed": int(cfg.demo.seed), "move_s": float(demo.move_s)},
+            "dmp": {"tau_s": dmp.tau_s, "goal_rad": dmp.goal.tolist(), "start_rad": dmp.start.tolist(),
+                    "goal_pose": goal_pose.tolist()},
+            "initial_cov_diag": np.diag(cov0).tolist(),
+            "clipped_targets": int(sum(rec["clipped"] for rec in history.records)),
+            "truncated_rollouts": int(sum(rec["truncated"] for rec in history.records)),
+            "last_update": history.updates[-1] if history.updates else {},
+            "skill": str(run.root / "skill.json"),
+        }
+        if recorder is not None:
+            summary["recording"] = str(recorder.path)
+        plot_learning_curves(history, run.plots / "learning_curve.png", int(lc.batch),
+                             title=f"nominal learning, {page} page ({summary['search'].rsplit('.', 1)[-1]})",
+                             components=("pdc", "electrode", "markers"), components_path=run.plots / "reward_components.png")
+        plot_nominal_before_after(ep0, ep1, step_s, dmp.tau_s, run.plots, page, env.arm)
+        run.write_summary(summary)
+        log.info("flip_nominal %s: reward %.3f -> %.3f (mean of %d rollouts), %d rollouts, %.1fx real time -> %s", page,
+                 initial["reward_mean"], final["reward_mean"], len(eval_seeds), history.rollouts,
+                 summary["realtime_factor"], run.root)
+        return summary
+    finally:
+        if recorder is not None:
+            recorder.close()
+        env.close()
+
+
+def _recorder(cfg: DictConfig, run: RunDir, env, page: str):
+    """``recordings/flip_nominal_<page>.mcap`` (every rollout an episode; its reset seed in ``("meta",
+    "episode_seed")``) for ``recorder=mcap``; a resumed run records into a new numbered file."""
+    rc = cfg.get("recorder")
+    if rc is None or rc.kind == "off":
+        return None
+    stem = Path(str(rc.get("file") or "flip_nominal.mcap"))
+    config = OmegaConf.to_container(cfg, resolve=True)
+    config["env"].update(page=page, seed=int(cfg.sensor_seed))
+    return open_configured_recorder(rc, run.recordings, file=f"{stem.stem}_{page}{stem.suffix or '.mcap'}",
+                                    config=config, params=env.params_dict(), attachments=env.mjcf_attachments())
