@@ -40,6 +40,6 @@ learning:
   eval_rollouts: 15               # table 2.1, figs. 2.7-2.8: 15 rollouts of the first and the last policy
   # §2.5.2: a diagonal covariance "tuned based on preliminary data": each weight's sd moves its joint's
   # trajectory by at most this angle (rad; tactrl/learning/_common.py:exploration_cov).
-  exploration_rad: [0.04, 0.04, 0.04]
+  exploration_rad: [0.01, 0.01, 0.01]
   workers: 1
   progress: true

@@ -217,7 +217,7 @@ class FlipLearningConfig:
     rollouts_per_update: int = 5  # §2.5.2: then an update every five rollouts
     batch: int = 10  # fig. 2.5: mean and variance per batch of 10 rollouts
     eval_rollouts: int = 15  # table 2.1, figs. 2.7-2.8: 15 rollouts of the first and the last policy
-    exploration_rad: list[float] = field(default_factory=lambda: [0.04, 0.04, 0.04])
+    exploration_rad: list[float] = field(default_factory=lambda: [0.01, 0.01, 0.01])
     workers: int = 1  # rollouts in parallel worker processes (1: in this process)
     progress: bool = True
 

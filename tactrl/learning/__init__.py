@@ -10,19 +10,23 @@ checkpoint — not data collection, which is what ``tactrl.data`` holds.
 from ._episodes import Episode, episode_from_rollout, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, History, Schedule, check_same_config
+from ._adapt import AdaptationProblem, RepresentationSense, flip_adapt_run
 from ._nominal import NominalEvaluator, flip_nominal_run
 from ._skill import NominalSkill, load_skill
 
 __all__ = [
+    "AdaptationProblem",
     "Episode",
     "EpisodicSearch",
     "History",
     "LearningError",
     "NominalEvaluator",
     "NominalSkill",
+    "RepresentationSense",
     "Schedule",
     "check_same_config",
     "episode_from_rollout",
+    "flip_adapt_run",
     "flip_nominal_run",
     "load_skill",
     "run_episode",

@@ -7,10 +7,12 @@ import logging
 from typing import Any
 
 import numpy as np
+from pathlib import Path
+
 from hydra.utils import get_class
 from omegaconf import DictConfig, OmegaConf
 
-from ..data import flip_metrics
+from ..data import flip_metrics, open_configured_recorder
 from ..primitives import DMP
 from ._episodes import Episode
 from ._errors import LearningError
@@ -52,13 +54,18 @@ def exploration_cov(dmp: DMP, steps: int, step_s: float, exploration_rad: list[f
     is the one that moves its joint's trajectory by ``exploration_rad[j]`` at most (its peak response), so every
     joint is explored by a set angle whatever its weights' scale — a weight the trajectory barely feels gets a
     wide spread, a sensitive one a narrow one (§2.5.2 widened the covariance where joints were sensitive; the
-    scales per joint are the tuning knob, ``learning.exploration_rad``)."""
+    scales per joint are the tuning knob, ``learning.exploration_rad``). Responses are floored at a tenth of the
+    joint's largest, so the kernels at the phase's end (s -> 0, where eq. 2.2's factor s silences them) keep a
+    finite spread."""
     delta = np.asarray(exploration_rad, dtype=np.float64)
     if delta.shape != (dmp.n_joints,) or not (np.isfinite(delta).all() and (delta > 0).all()):
         raise LearningError(f"learning.exploration_rad must be {dmp.n_joints} positive angles (rad), got "
                             f"{list(np.atleast_1d(delta))}", "learning.exploration_rad")
     resp = weight_responses(dmp, steps, step_s)
-    sd = delta[:, None] / np.maximum(resp, 1e-9)
+    # the last kernels sit where the phase (and with it the forcing) vanishes: floor their response at a tenth of
+    # the joint's most effective weight so their spread stays finite (they barely move the arm either way)
+    floor = np.maximum(0.1 * resp.max(axis=1, keepdims=True), 1e-12)
+    sd = delta[:, None] / np.maximum(resp, floor)
     return np.diag((sd**2).reshape(-1))
 
 
@@ -109,3 +116,18 @@ def check_choice(value: str, allowed: tuple[str, ...], key: str) -> str:
     if value not in allowed:
         raise LearningError(f"{key} must be one of {list(allowed)}, got {value!r}", key)
     return value
+
+
+def open_recorder(cfg: DictConfig, run, env, page: str, sensor_seed: int, default_file: str):
+    """``recordings/<stem>_<page>.mcap`` for ``recorder=mcap`` (every rollout an episode, its reset seed in
+    ``("meta","episode_seed")``; the embedded config names the env as built, page and sensor seed), else None. A
+    resumed run records into a new numbered file, so the rollouts after the interrupted run's last checkpoint
+    appear in both files (same episode seeds)."""
+    rc = cfg.get("recorder")
+    if rc is None or rc.kind == "off":
+        return None
+    stem = Path(str(rc.get("file") or default_file))
+    config = OmegaConf.to_container(cfg, resolve=True)
+    config["env"].update(page=page, seed=int(sensor_seed))
+    return open_configured_recorder(rc, run.recordings, file=f"{stem.stem}_{page}{stem.suffix or '.mcap'}",
+                                    config=config, params=env.params_dict(), attachments=env.mjcf_attachments())

@@ -23,12 +23,11 @@ import numpy as np
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from ..data import open_configured_recorder
 from ..primitives import DMP, DMPParams, DMPPolicy, DemoParams, make_demonstrations
 from ..rewards import FeatureMoments, NominalRewardWeights, nominal_reward, tared_features
 from ..runs import RunDir
-from ._common import (EVAL_STREAM, LEARNING_STREAM, check_choice, exploration_cov, make_search, rollout_seed,
-                      search_fingerprint, summarise_episodes, updates_to_rollouts)
+from ._common import (EVAL_STREAM, LEARNING_STREAM, check_choice, exploration_cov, make_search, open_recorder,
+                      rollout_seed, search_fingerprint, summarise_episodes, updates_to_rollouts)
 from ._episodes import Episode, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, Schedule
@@ -124,7 +123,7 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         theta0 = dmp.theta
         cov0 = exploration_cov(dmp, steps, step_s, list(lc.exploration_rad))
         search = make_search(cfg.search, theta0, cov0, int(cfg.seed))
-        recorder = _recorder(cfg, run, env, page)
+        recorder = open_recorder(cfg, run, env, page, int(cfg.sensor_seed), "flip_nominal.mcap")
         evaluator = NominalEvaluator(env, dmp, steps, weights, int(cfg.seed), recorder)
         logger = run.logger(cfg.logger.kind)
         fingerprint = {"recipe": "flip_nominal", "page": page, "seed": int(cfg.seed), "sensor_seed": int(cfg.sensor_seed),
@@ -200,15 +199,3 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
             recorder.close()
         env.close()
 
-
-def _recorder(cfg: DictConfig, run: RunDir, env, page: str):
-    """``recordings/flip_nominal_<page>.mcap`` (every rollout an episode; its reset seed in ``("meta",
-    "episode_seed")``) for ``recorder=mcap``; a resumed run records into a new numbered file."""
-    rc = cfg.get("recorder")
-    if rc is None or rc.kind == "off":
-        return None
-    stem = Path(str(rc.get("file") or "flip_nominal.mcap"))
-    config = OmegaConf.to_container(cfg, resolve=True)
-    config["env"].update(page=page, seed=int(cfg.sensor_seed))
-    return open_configured_recorder(rc, run.recordings, file=f"{stem.stem}_{page}{stem.suffix or '.mcap'}",
-                                    config=config, params=env.params_dict(), attachments=env.mjcf_attachments())

@@ -41,6 +41,7 @@ import numpy as np
 from ._kinematics import KinematicsError, PlanarArm, PrimitiveError
 
 JOINT_NAMES = ("J2", "J4", "J6")
+LIMIT_MARGIN_RAD = 1e-5  # emitted targets stay this far inside the joint limits (float32 rounding is ~2e-7 rad)
 
 
 class DMPError(PrimitiveError):
@@ -218,10 +219,11 @@ class DMP:
         return self.clip(y[..., 1:, :])
 
     def clip(self, q: np.ndarray) -> tuple[np.ndarray, int]:
-        """``q`` clipped into the joint limits (when set) and the number of clipped entries."""
+        """``q`` clipped into the joint limits (when set; 1e-5 rad inside them, so the float32 targets the env
+        receives stay inside too) and the number of clipped entries."""
         if self.limits is None:
             return q, 0
-        lo, hi = self.limits[:, 0], self.limits[:, 1]
+        lo, hi = self.limits[:, 0] + LIMIT_MARGIN_RAD, self.limits[:, 1] - LIMIT_MARGIN_RAD
         out = (q < lo) | (q > hi)
         return np.clip(q, lo, hi), int(out.sum())
 
