@@ -253,7 +253,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     recorder = None
     try:
         if abs(float(env.world.step_s) - skill.step_s) > 1e-12 or int(env.world.episode_steps) != skill.steps:
-            raise LearningError(f"env.world: this run's episodes ({int(env.world.episode_steps)} steps of "
+            raise LearningError(f"env.world.episode_steps: this run's episodes ({int(env.world.episode_steps)} steps of "
                                 f"{env.world.step_s} s) must match the nominal run's ({skill.steps} of {skill.step_s} s) "
                                 "to compare traces", "env.world.episode_steps")
         step_s = skill.step_s
