@@ -34,9 +34,7 @@ adapt:
   study: true                     # fig. 2.9: six trajectories x study_rollouts under both representations
   study_rollouts: 15              # §2.5.3: 15 rollouts of each
 learning:
-  updates: null                   # null: 9 (goal known, fig. 2.11) / 16 (goal learned, §2.5.4) policy updates
-  initial_rollouts: 40
-  rollouts_per_update: 5
+  rollouts: null                  # null: 9 (goal known, fig. 2.11) / 16 (goal learned, §2.5.4) updates = 80 / 115 rollouts
   batch: 10                       # figs. 2.10, 2.12: mean and variance per batch of 10 rollouts
   eval_rollouts: 10               # figs. 2.11, 2.13-2.14: 10 rollouts before and after
   workers: 1

@@ -33,9 +33,9 @@ dmp:
   alpha_v: 20.0
   substeps: 10                    # 1 ms integration sub-steps per 10 ms control step
 learning:
-  updates: null                   # null: §2.5.2's 25 (small) / 41 (large) policy updates = 160 / 240 rollouts
-  initial_rollouts: 40            # §2.5.2: a pool of 40 rollouts from the initial distribution
-  rollouts_per_update: 5          # §2.5.2: then an update every five rollouts
+  # The rollout budget; null: §2.5.2's 25 (small) / 41 (large) policy updates on its schedule (a pool of 40, then an
+  # update every 5; search.initial_pool / samples_per_update) = 160 / 240 rollouts. search=cmaes gets the same.
+  rollouts: null
   batch: 10                       # fig. 2.5: mean and variance per batch of 10 rollouts
   eval_rollouts: 15               # table 2.1, figs. 2.7-2.8: 15 rollouts of the first and the last policy
   # §2.5.2: a diagonal covariance "tuned based on preliminary data": each weight's sd moves its joint's

@@ -212,9 +212,7 @@ class FlipDemoConfig:
 class FlipLearningConfig:
     """The search schedule and budget (§2.5.2) and the evaluation of the first and last policy."""
 
-    updates: int | None = None  # policy updates; None: the dissertation's count for the experiment (see the YAML)
-    initial_rollouts: int = 40  # §2.5.2: a pool of 40 rollouts from the initial distribution
-    rollouts_per_update: int = 5  # §2.5.2: then an update every five rollouts
+    rollouts: int | None = None  # the search's rollout budget; None: the dissertation's for the experiment (YAML)
     batch: int = 10  # fig. 2.5: mean and variance per batch of 10 rollouts
     eval_rollouts: int = 15  # table 2.1, figs. 2.7-2.8: 15 rollouts of the first and the last policy
     exploration_rad: list[float] = field(default_factory=lambda: [0.01, 0.01, 0.01])

@@ -3,8 +3,8 @@
 _target_: tactrl.search.MORE
 epsilon: 0.1                      # §2.5.2: KL bound per update
 beta: 0.075                       # §2.5.2: entropy bound per update (nats lost at most; tactrl/search/_more.py)
-initial_pool: ${learning.initial_rollouts}        # §2.5.2: 40 rollouts fill the pool
-samples_per_update: ${learning.rollouts_per_update}  # §2.5.2: then an update every 5 rollouts
+initial_pool: 40                  # §2.5.2: 40 rollouts of the initial distribution fill the pool
+samples_per_update: 5             # §2.5.2: then an update every five rollouts
 pool_size: 40
 surrogate: full
 reward_transform: standardize

@@ -40,7 +40,7 @@ from ..primitives import (DMP, CoupledDMPPolicy, CouplingParams, DMPPolicy, Demo
 from ..rewards import REPRESENTATIONS, fit_representation, trace_reward, tuft_features
 from ..runs import RunDir
 from ._common import (EVAL_STREAM, LEARNING_STREAM, STUDY_STREAM, check_choice, make_search, open_recorder,
-                      rollout_seed, search_fingerprint, summarise_episodes, updates_to_rollouts)
+                      rollout_seed, rollout_budget, search_fingerprint, summarise_episodes)
 from ._episodes import Episode, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, Schedule
@@ -245,8 +245,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         if reference.page != page:
             raise LearningError(f"reference={cfg.reference} is a {reference.page}-page nominal; adapt.page is {page}",
                                 "reference")
-    updates = PAPER_UPDATES[goal_mode] if lc.updates is None else int(lc.updates)
-    total = updates_to_rollouts(updates, int(lc.initial_rollouts), int(lc.rollouts_per_update))
+    total = rollout_budget(lc.rollouts, PAPER_UPDATES[goal_mode])
     if int(lc.workers) != 1:
         raise LearningError("learning.workers: parallel rollout workers are not available yet (use 1)", "learning.workers")
     env = instantiate(cfg.env, page=page, seed=skill.sensor_seed, _convert_="object")
@@ -271,10 +270,9 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         fingerprint = {"recipe": "flip_adapt", "nominal": str(Path(cfg.nominal).resolve()), "page": page,
                        "representation": rep_name, "goal": goal_mode, "seed": int(cfg.seed), "dims": problem.dims,
                        "search": search_fingerprint(search, cfg.search), "nominal_theta": skill.dmp.theta.tolist(),
-                       "schedule": {"total": total, "initial": int(lc.initial_rollouts),
-                                    "per_update": int(lc.rollouts_per_update)},
+                       "rollouts": total,
                        "exploration": [float(a.coupling_exploration_rad), float(a.goal_std_m)]}
-        loop = EpisodicSearch(search, problem, Schedule(total, int(lc.initial_rollouts), int(lc.rollouts_per_update)),
+        loop = EpisodicSearch(search, problem, Schedule(total),
                               run.checkpoints / "search.pt", fingerprint, logger=run.logger(cfg.logger.kind),
                               progress=bool(lc.progress), prefix=f"adapt_{rep_name}_{goal_mode}")
         resumed = loop.restore(bool(cfg.resume))
@@ -342,7 +340,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         summary: dict[str, Any] = {
             "nominal": str(cfg.nominal), "page": page, "representation": rep_name, "goal": goal_mode,
             "seed": int(cfg.seed), "search": str(cfg.search.get("_target_")), "dims": problem.dims,
-            "updates": updates, "rollouts": history.rollouts, "resumed": resumed,
+            "updates": len(history.updates), "rollouts": history.rollouts, "resumed": resumed,
             "learning_curve": history.learning_curve(int(lc.batch)),
             "initial": initial, "final": final, "goal_y": goal_y, "reference": summary_ref,
             "pca_explained_variance_ratio": pca.explained_variance_ratio.tolist(),

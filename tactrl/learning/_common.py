@@ -30,11 +30,17 @@ def rollout_seed(seed: int, stream: int, index: int) -> int:
                & np.uint64(2**63 - 1))
 
 
-def updates_to_rollouts(updates: int, initial: int, per_update: int) -> int:
-    """Rollouts for ``updates`` policy updates: the first after the initial pool, then one per ``per_update``."""
-    if updates < 1:
-        raise LearningError(f"learning.updates must be >= 1, got {updates}", "learning.updates")
-    return int(initial) + int(per_update) * (int(updates) - 1)
+PAPER_POOL, PAPER_PER_UPDATE = 40, 5  # §2.5.2: a pool of 40 rollouts, then an update every five
+
+
+def rollout_budget(rollouts: int | None, paper_updates: int, key: str = "learning.rollouts") -> int:
+    """The search's rollout budget: ``rollouts``, or (None) the dissertation's ``paper_updates`` policy updates on
+    §2.5.2's schedule, 40 + 5 (updates - 1) rollouts — the same for MORE and the CMA-ES baseline."""
+    if rollouts is None:
+        return PAPER_POOL + PAPER_PER_UPDATE * (int(paper_updates) - 1)
+    if int(rollouts) < 1:
+        raise LearningError(f"{key} must be >= 1, got {rollouts}", key)
+    return int(rollouts)
 
 
 def weight_responses(dmp: DMP, steps: int, step_s: float) -> np.ndarray:

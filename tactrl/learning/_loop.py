@@ -1,11 +1,11 @@
 """The episodic policy-search loop shared by nominal learning and adaptation: ask -> roll out -> tell, on
 §2.5.2's schedule, with an atomic checkpoint after every update and exact resume.
 
-Schedule (§2.5.2): a pool of ``initial`` rollouts from the initial distribution, then an update every
-``per_update`` new rollouts, until ``total`` rollouts. Each ``tell`` hands the search the new samples and their
-rewards; the search keeps its own sample pool (``tactrl.search.MORE``'s contract) — a search with a fixed
-population (``popsize``, CMA-ES) is asked for exactly that many per tell instead, so both spend the same
-rollout budget.
+Schedule (§2.5.2): a pool of rollouts from the initial distribution, then an update every few new rollouts,
+until ``total`` rollouts. The search keeps its own pool and schedule (``tactrl.search.MORE``: 40, then 5;
+``CMAES``: a generation of ``popsize``): each round asks it for ``samples_until_update()`` samples, rolls them
+out and tells it the rewards, so MORE and CMA-ES spend the same rollout budget; a search without that method is
+told ``Schedule.initial``, then ``Schedule.per_update`` at a time.
 
 Resume: ``checkpoints/search.pt`` holds the search's ``state_dict`` (its RNG included), the loop's history and
 the evaluator's state, written atomically after every tell. A run resumed from it asks for the same samples and
@@ -47,16 +47,17 @@ class Search(Protocol):
 
 @dataclass
 class Schedule:
-    """§2.5.2: ``initial`` pool rollouts, then an update every ``per_update``; ``total`` rollouts in all."""
+    """``total`` rollouts in all; the batches a search without a schedule of its own is told: ``initial``, then
+    ``per_update`` at a time (§2.5.2's pool of 40, then 5)."""
 
     total: int
     initial: int = 40
     per_update: int = 5
 
     def __post_init__(self) -> None:
-        if self.initial < 1 or self.per_update < 1 or self.total < self.initial:
-            raise LearningError(f"schedule: need initial >= 1, per_update >= 1 and total >= initial, got initial "
-                                f"{self.initial}, per_update {self.per_update}, total {self.total}", "schedule")
+        if self.initial < 1 or self.per_update < 1 or self.total < 1:
+            raise LearningError(f"schedule: need total, initial and per_update >= 1, got total {self.total}, initial "
+                                f"{self.initial}, per_update {self.per_update}", "schedule")
 
 
 @dataclass

@@ -27,7 +27,7 @@ from ..primitives import DMP, DMPParams, DMPPolicy, DemoParams, make_demonstrati
 from ..rewards import FeatureMoments, NominalRewardWeights, nominal_reward, tared_features
 from ..runs import RunDir
 from ._common import (EVAL_STREAM, LEARNING_STREAM, check_choice, exploration_cov, make_search, open_recorder,
-                      rollout_seed, search_fingerprint, summarise_episodes, updates_to_rollouts)
+                      rollout_seed, rollout_budget, search_fingerprint, summarise_episodes)
 from ._episodes import Episode, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, Schedule
@@ -107,8 +107,7 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     page = check_choice(str(cfg.page), PAGES, "page")
     check_choice(str(cfg.demo.family), ("semi_circular", "warping", "aggressive"), "demo.family")
     lc = cfg.learning
-    updates = PAPER_UPDATES[page] if lc.updates is None else int(lc.updates)
-    total = updates_to_rollouts(updates, int(lc.initial_rollouts), int(lc.rollouts_per_update))
+    total = rollout_budget(lc.rollouts, PAPER_UPDATES[page])
     if int(lc.eval_rollouts) < 1 or int(lc.batch) < 1:
         raise LearningError("learning.eval_rollouts and learning.batch must be >= 1", "learning")
     if int(lc.workers) != 1:
@@ -129,10 +128,9 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         fingerprint = {"recipe": "flip_nominal", "page": page, "seed": int(cfg.seed), "sensor_seed": int(cfg.sensor_seed),
                        "dims": int(theta0.size), "search": search_fingerprint(search, cfg.search),
                        "reward": {"alpha": weights.alpha, "sigma": weights.sigma, "lam": weights.lam},
-                       "schedule": {"total": total, "initial": int(lc.initial_rollouts),
-                                    "per_update": int(lc.rollouts_per_update)},
+                       "rollouts": total,
                        "theta0": theta0.tolist(), "steps": steps}
-        loop = EpisodicSearch(search, evaluator, Schedule(total, int(lc.initial_rollouts), int(lc.rollouts_per_update)),
+        loop = EpisodicSearch(search, evaluator, Schedule(total),
                               run.checkpoints / "search.pt", fingerprint, state=evaluator, logger=logger,
                               progress=bool(lc.progress), prefix=f"nominal_{page}")
         resumed = loop.restore(bool(cfg.resume))
@@ -165,7 +163,7 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         curve = history.learning_curve(int(lc.batch))
         summary: dict[str, Any] = {
             "page": page, "seed": int(cfg.seed), "search": str(cfg.search.get("_target_")), "dims": int(theta0.size),
-            "updates": updates, "rollouts": history.rollouts, "resumed": resumed,
+            "updates": len(history.updates), "rollouts": history.rollouts, "resumed": resumed,
             "learning_curve": curve,
             "reward_components": {k: history.batched(k, int(lc.batch)) for k in ("pdc", "electrode", "markers")},
             "binder_curve_mm": history.batched("binder_mm", int(lc.batch)),

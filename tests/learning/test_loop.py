@@ -113,4 +113,4 @@ def test_config_comparison_names_nested_keys():
 
 def test_when_the_schedule_is_impossible_expect_an_error():
     with pytest.raises(LearningError, match="schedule"):
-        Schedule(total=3, initial=4, per_update=2)
+        Schedule(total=0, initial=4, per_update=2)

@@ -20,7 +20,7 @@ from .conftest import ROOT
 
 # 0.6 s episodes; a 0.5 s flip; a pool of 3 and two updates; 2 evaluation rollouts
 TINY_WORLD = ["env.world.episode_steps=60"]
-TINY_LEARNING = ["learning.initial_rollouts=3", "learning.rollouts_per_update=2", "learning.updates=2",
+TINY_LEARNING = ["search.initial_pool=3", "search.samples_per_update=2", "learning.rollouts=5",
                  "learning.eval_rollouts=2", "learning.batch=2", "learning.progress=false"]
 TINY_NOMINAL = TINY_WORLD + TINY_LEARNING + ["demo.params.duration_s=[0.5,0.5]", "demo.params.hold_s=0.1"]
 
