@@ -28,7 +28,7 @@ from ..rewards import FeatureMoments, NominalRewardWeights, nominal_reward, tare
 from ..runs import RunDir
 from ._common import (EVAL_STREAM, LEARNING_STREAM, check_choice, exploration_cov, make_search, open_recorder,
                       rollout_seed, rollout_budget, search_fingerprint, summarise_episodes)
-from ._episodes import Episode, run_episode
+from ._episodes import Episode, episode_from_rollout, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, Schedule
 from ._skill import save_traces, write_skill
@@ -43,23 +43,43 @@ class NominalEvaluator:
     """Rolls out DMP weight samples ``[n, 30]`` and scores them by eq. 2.15; accumulates the tared tuft features
     of every rollout (the normalisation data of §2.4.6) — its state is checkpointed with the search."""
 
-    def __init__(self, env, dmp: DMP, steps: int, weights: NominalRewardWeights, seed: int, recorder=None) -> None:
+    def __init__(self, env, dmp: DMP, steps: int, weights: NominalRewardWeights, seed: int, recorder=None,
+                 pool=None) -> None:
         self.env, self.dmp, self.steps, self.weights, self.seed = env, dmp, int(steps), weights, int(seed)
         self.step_s = float(env.world.step_s)
-        self.recorder = recorder
+        self.recorder, self.pool = recorder, pool
         self.moments = FeatureMoments()
+
+    def _play(self, targets: list[np.ndarray], clipped: list[int], seeds: list[int]) -> list[Episode]:
+        """Open-loop rollouts of whole target trajectories: in the pool's worker processes when there is one, else
+        through the env's one-call path (``PageFlipEnv.rollout_targets``, bit-identical to ``env.rollout``), else
+        step by step with :class:`~tactrl.primitives.DMPPolicy`."""
+        if self.pool is None and not hasattr(self.env, "rollout_targets"):
+            return [run_episode(self.env, DMPPolicy.from_targets(q, self.step_s, c), self.steps, s, self.recorder)
+                    for q, c, s in zip(targets, clipped, seeds)]
+        t0 = time.perf_counter()
+        if self.pool is not None:
+            tds = self.pool.rollout_targets(targets, reset_seeds=seeds)
+        else:
+            tds = [self.env.rollout_targets(q, reset_seed=s) for q, s in zip(targets, seeds)]
+        wall = (time.perf_counter() - t0) / max(len(tds), 1)
+        episodes = []
+        for td, c, s in zip(tds, clipped, seeds):
+            if self.recorder is not None:
+                self.recorder.write(td)
+                self.recorder.end_episode()
+            episodes.append(episode_from_rollout(td, self.steps, s, wall, self.step_s, clipped=c))
+        return episodes
 
     def rollouts(self, thetas: np.ndarray, seeds: list[int], accumulate: bool) -> tuple[list[Episode], Any]:
         thetas = np.atleast_2d(np.asarray(thetas, dtype=np.float64))
         w = thetas.reshape(thetas.shape[0], *self.dmp.weights.shape)
         targets, _ = self.dmp.targets(self.steps, self.step_s, weights=w)
-        episodes = []
-        for i, seed in enumerate(seeds):
-            q, clipped = self.dmp.clip(targets[i])
-            ep = run_episode(self.env, DMPPolicy.from_targets(q, self.step_s, clipped), self.steps, seed, self.recorder)
-            if accumulate:
+        clipped = [self.dmp.clip(q) for q in targets]
+        episodes = self._play([q for q, _ in clipped], [c for _, c in clipped], list(seeds))
+        if accumulate:
+            for ep in episodes:
                 self.moments.add(tared_features(ep.pdc, ep.electrodes))
-            episodes.append(ep)
         stack = lambda name: np.stack([getattr(ep, name) for ep in episodes])  # noqa: E731
         reward = nominal_reward(stack("pdc"), stack("electrodes"), stack("binder_markers"), self.weights)
         return episodes, reward
