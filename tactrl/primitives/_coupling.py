@@ -25,7 +25,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ._dmp import DMPError, gaussian_kernels
+from ._dmp import DMPError, gaussian_kernels, kernel_grid
 
 
 @dataclass
@@ -43,14 +43,11 @@ class CouplingParams:
 
     @property
     def centres(self) -> np.ndarray:
-        n = int(self.n_kernels)
-        return np.linspace(1.0, 0.0, n) if n > 1 else np.array([0.5])
+        return kernel_grid(int(self.n_kernels), float(self.width_scale))[0]
 
     @property
     def widths(self) -> np.ndarray:
-        n = int(self.n_kernels)
-        spacing = 1.0 / (n - 1) if n > 1 else 1.0
-        return np.full(n, float(self.width_scale) * spacing**2)
+        return kernel_grid(int(self.n_kernels), float(self.width_scale))[1]
 
 
 class NominalTraces:

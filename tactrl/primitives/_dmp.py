@@ -85,15 +85,20 @@ class DMPParams:
     @property
     def centres(self) -> np.ndarray:
         """c_i ``[N]``, evenly spaced over the phase range [0, 1] (s is linear in time, so evenly in time)."""
-        n = int(self.n_kernels)
-        return np.linspace(1.0, 0.0, n) if n > 1 else np.array([0.5])
+        return kernel_grid(int(self.n_kernels), float(self.width_scale))[0]
 
     @property
     def widths(self) -> np.ndarray:
         """h_i ``[N]`` (phase^2)."""
-        n = int(self.n_kernels)
-        spacing = 1.0 / (n - 1) if n > 1 else 1.0
-        return np.full(n, float(self.width_scale) * spacing**2)
+        return kernel_grid(int(self.n_kernels), float(self.width_scale))[1]
+
+
+def kernel_grid(n: int, width_scale: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` kernel centres evenly over the phase range (1 -> 0) and their widths h = width_scale * spacing^2
+    (neighbours cross at exp(-1/width_scale))."""
+    if n < 2:
+        return np.array([0.5]), np.full(1, float(width_scale))
+    return np.linspace(1.0, 0.0, n), np.full(n, float(width_scale) / (n - 1) ** 2)
 
 
 def gaussian_kernels(s: np.ndarray, centres: np.ndarray, widths: np.ndarray) -> np.ndarray:
