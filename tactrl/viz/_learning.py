@@ -42,6 +42,10 @@ def plot_learning_curves(history, path: str | Path, batch: int = 10, title: str 
         _band(ax, x, np.array([c["mean"] for c in other]), np.array([c["std"] for c in other]), f"C{i + 1}", label)
     ax.set_xlabel("rollouts")
     ax.set_ylabel("reward")
+    if len(r) and np.nanmin(r) < -10 * max(1e-9, float(np.nanmedian(np.abs(r)))):
+        # a few crashing samples (penalties 100x the rest) would flatten the curve on a linear axis
+        ax.set_yscale("symlog", linthresh=max(1e-3, float(np.nanmedian(np.abs(r)))))
+        ax.set_ylabel("reward (symlog axis)")
     ax.grid(alpha=0.3)
     ax.legend(loc="lower right", fontsize=8)
     ax.set_title(title)
@@ -131,13 +135,13 @@ def plot_nominal_before_after(before, after, step_s: float, tau_s: float, folder
 
 def plot_paths(groups: dict[str, list], path: str | Path, colours: dict[str, str] | None = None, title: str = "") -> Path:
     """The pinch point's path in the y–z plane (mm), one line per rollout, per group."""
-    fig, ax = plt.subplots(figsize=(6.5, 4.5))
+    fig, ax = plt.subplots(figsize=(9.0, 4.0))
     for gi, (label, eps) in enumerate(groups.items()):
         colour = (colours or {}).get(label, f"C{gi}")
         for i, ep in enumerate(eps):
             ax.plot(1e3 * ep.pinch[:, 0], 1e3 * ep.pinch[:, 1], color=colour, lw=0.8, alpha=0.6,
                     label=label if i == 0 else None)
-    ax.set_aspect("equal")
+    ax.set_aspect("equal", adjustable="datalim")
     ax.set_xlabel("y (mm)")
     ax.set_ylabel("z (mm)")
     ax.grid(alpha=0.3)
