@@ -84,7 +84,7 @@ def make_search(cfg_search: DictConfig, mean: np.ndarray, cov: np.ndarray, seed:
         raise LearningError("search: the config needs a _target_ (e.g. tactrl.search.MORE)", "search._target_")
     cls = get_class(target)
     params = inspect.signature(cls).parameters
-    if "seed" in params and "seed" not in options:
+    if "seed" in params and options.get("seed") is None:  # search.seed: null -> the run's seed (reproducible)
         options["seed"] = int(seed)
     first = next(iter(params))  # MORE(mean, cov, ...), CMAES(mean, cov_or_sigma, ...)
     second = list(params)[1]
