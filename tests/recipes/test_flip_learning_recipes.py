@@ -34,7 +34,7 @@ def composed(name: str, overrides: list[str]):
 @pytest.fixture(scope="module")
 def nominal_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("flip_nominal")
-    summary = flip_nominal_run(composed("flip_nominal", TINY_NOMINAL + ["seed=1"]), out)
+    summary = flip_nominal_run(composed("flip_nominal", TINY_NOMINAL + ["seed=1", "recorder=mcap"]), out)
     return out, summary
 
 
@@ -58,6 +58,17 @@ def test_flip_nominal_writes_the_summary_the_issue_names(nominal_run):
     assert len(skill["dmp"]["weights"]) == 3 and len(skill["dmp"]["weights"][0]) == 10
     assert (out / "checkpoints" / "search.pt").is_file()
     assert list((out / "metrics").rglob("*.csv"))
+
+
+def test_flip_nominal_records_every_rollout_to_mcap(nominal_run):
+    from tactrl.record import iter_episodes
+
+    out, summary = nominal_run
+    episodes = list(iter_episodes(out / "recordings" / "flip_nominal_large.mcap"))
+    assert len(episodes) == 5 + 2 + 2  # learning rollouts, then the first and the last policy's evaluations
+    assert all(e.complete for e in episodes)
+    assert episodes[0].td["tactile", "pac"].shape[1:] == (2, 22)
+    assert summary["recording"].endswith("flip_nominal_large.mcap")
 
 
 def test_when_resuming_with_another_search_config_expect_an_error_naming_it(nominal_run):
