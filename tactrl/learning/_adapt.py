@@ -171,7 +171,7 @@ class AdaptationProblem:
         return rewards, records, sum(ep.sim_s for ep in episodes), sum(ep.wall_s for ep in episodes)
 
 
-def _known_goal(skill: NominalSkill, env, reference: NominalSkill | None) -> np.ndarray:
+def _known_goal(skill: NominalSkill, env) -> np.ndarray:
     """§2.5.3: the goal "obtained from the human demonstration" for the novel page — the same demonstration
     settings the nominal run used, on the novel page (its end, in joint space)."""
     demo_cfg = skill.config.get("demo", {})
@@ -259,7 +259,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         reps = {name: fit_representation(name, skill.moments) for name in REPRESENTATIONS}
         noms = {name: rep.traces(skill.pdc, skill.electrodes).mean(axis=0) for name, rep in reps.items()}
         rep = reps[rep_name]
-        known_goal = _known_goal(skill, env, reference)
+        known_goal = _known_goal(skill, env)
         coupling_params = CouplingParams(**OmegaConf.to_container(a.coupling, resolve=True))
         recorder = open_recorder(cfg, run, env, page, skill.sensor_seed, "flip_adapt.mcap")
         problem = AdaptationProblem(env, skill, rep, noms[rep_name], goal_mode, known_goal, coupling_params,
