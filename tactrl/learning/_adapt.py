@@ -35,7 +35,7 @@ import numpy as np
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
-from ..primitives import (DMP, CoupledDMPPolicy, CouplingParams, DMPPolicy, DemoParams, NominalTraces,
+from ..primitives import (DMP, CoupledDMPPolicy, CouplingParams, DemoParams, NominalTraces,
                           PerceptualCoupling, TrajectoryPolicy, cartesian_goal, make_demonstrations)
 from ..rewards import REPRESENTATIONS, fit_representation, trace_reward, tuft_features
 from ..runs import RunDir
@@ -182,10 +182,10 @@ def _known_goal(skill: NominalSkill, env) -> np.ndarray:
     return demo.joints[-1].copy()
 
 
-def _study(env, problem: AdaptationProblem, reps: dict, noms: dict, n: int, seed: int, skill: NominalSkill,
-           bar_desc: str) -> dict[str, dict[str, np.ndarray]]:
+def _study(env, problem: AdaptationProblem, reps: dict, noms: dict, n: int, seed: int, bar_desc: str) -> dict[str, dict[str, np.ndarray]]:
     """§2.5.3 / fig. 2.9: eq. 2.22's reward under each representation for six trajectories on the novel page, ``n``
-    rollouts each: Functional (semi-circular demonstrations), Warped_1 (the nominal applied unchanged),
+    rollouts each: Functional (semi-circular demonstrations), Warped_1 (the nominal applied unchanged: no coupling,
+    the run's initial goal),
     Warped_2 / Warped_3 (warping demonstrations, flatter and less flat), Aggressive_1 (the yank lifts the binder)
     and Aggressive_2 (the yank pulls the binder toward the robot)."""
     from tqdm.auto import tqdm
@@ -204,9 +204,8 @@ def _study(env, problem: AdaptationProblem, reps: dict, noms: dict, n: int, seed
     try:
         seeds = [rollout_seed(seed, STUDY_STREAM, i) for i in range(n)]
         eps = []
-        for s in seeds:  # Warped_1: the nominal DMP as learned (start at this page's home, the nominal's goal)
-            dmp = DMP(skill.dmp.weights, env.home_joints, skill.dmp.goal, skill.dmp.tau_s, skill.dmp.params, env.arm.limits)
-            eps.append(run_episode(env, DMPPolicy(dmp, steps, problem.step_s), steps, s))
+        for s in seeds:  # Warped_1: the nominal applied unchanged (no coupling, this run's initial goal)
+            eps.append(run_episode(env, problem.policy(problem.initial_mean()), steps, s))
             bar.update(1)
         episodes["Warped_1"] = eps
         for ki, (label, (family, ranges)) in enumerate(kinds.items()):
@@ -329,7 +328,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                    {"before": "tab:red", "after": "tab:orange"}, title=f"{page} page: pinch-point path, {title}")
         study = None
         if bool(a.study):
-            res = _study(env, problem, reps, noms, int(a.study_rollouts), int(cfg.seed), skill, "fig. 2.9 study")
+            res = _study(env, problem, reps, noms, int(a.study_rollouts), int(cfg.seed), "fig. 2.9 study")
             study = {name: {k: {"mean": float(v.mean()), "std": float(v.std())} for k, v in rows.items()}
                      for name, rows in res.items()}
             for name, rows in res.items():
