@@ -9,3 +9,4 @@ pool_size: 40
 surrogate: full
 reward_transform: standardize
 curvature: project
+seed: null                        # null: the recipe's seed
