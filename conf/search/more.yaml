@@ -1,12 +1,16 @@
-# MORE policy search (tactrl.search.MORE; dissertation §2.4.2, §2.5.2). The initial N(mean, cov) and the seed come
-# from the recipe (the DMP's weights, learning.exploration_rad, seed).
-_target_: tactrl.search.MORE
-epsilon: 0.1                      # §2.5.2: KL bound per update
-beta: 0.075                       # §2.5.2: entropy bound per update (nats lost at most; tactrl/search/_more.py)
-initial_pool: 40                  # §2.5.2: 40 rollouts of the initial distribution fill the pool
-samples_per_update: 5             # §2.5.2: then an update every five rollouts
-pool_size: 40
-surrogate: full
-reward_transform: standardize
-curvature: project
-seed: null                        # null: the recipe's seed
+# MORE (§2.4.2, eq. 2.7-2.14) with the settings of §2.5.2. Schema: tactrl.config.MORESearchConfig.
+# The recipe instantiates it with the initial distribution: instantiate(cfg.search, mean=..., cov=...).
+defaults:
+  - more_schema
+  - _self_
+
+epsilon: 0.1                  # §2.5.2: KL bound per update (nats)
+beta: 0.075                   # §2.5.2: entropy loss per update (nats), H(pi) >= H(q) - beta
+initial_pool: 40              # §2.5.2: 40 rollouts of the initial distribution fill the sample buffer
+samples_per_update: 5         # §2.5.2: then one update every five rollouts
+pool_size: 40                 # §2.5.2: the 40-sample buffer (most recent kept)
+surrogate: auto               # auto (leave-one-out choice per update) | full | diagonal | isotropic
+ridge: null                   # null: penalty chosen by leave-one-out error (tactrl/search/_surrogate.py)
+reward_transform: standardize # standardize | rank
+curvature: project            # project | constrain
+seed: null

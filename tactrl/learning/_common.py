@@ -76,18 +76,19 @@ def exploration_cov(dmp: DMP, steps: int, step_s: float, exploration_rad: list[f
 
 
 def make_search(cfg_search: DictConfig, mean: np.ndarray, cov: np.ndarray, seed: int):
-    """Instantiate the configured search (``_target_`` e.g. ``tactrl.search.MORE``) with the initial N(mean, cov)
-    and the run's seed; the rest of ``cfg_search`` are the search's own keyword arguments."""
+    """Instantiate the configured search (``_target_`` ``tactrl.search.MORE`` or ``CMAES``) with the initial
+    N(mean, cov) and the run's seed (``search.seed: null``); every option is checked first by
+    :func:`tactrl.search.check_search_config`, which names a bad key (``search.epsilon``, ...)."""
+    from ..search import check_search_config
+
     options = OmegaConf.to_container(cfg_search, resolve=True)
-    target = options.pop("_target_", None)
-    if not target:
+    if options.get("_target_") is None:
         raise LearningError("search: the config needs a _target_ (e.g. tactrl.search.MORE)", "search._target_")
-    cls = get_class(target)
-    params = inspect.signature(cls).parameters
-    if "seed" in params and options.get("seed") is None:  # search.seed: null -> the run's seed (reproducible)
+    if "seed" in options and options["seed"] is None:  # null -> the run's seed (reproducible)
         options["seed"] = int(seed)
-    first = next(iter(params))  # MORE(mean, cov, ...), CMAES(mean, cov_or_sigma, ...)
-    second = list(params)[1]
+    check_search_config(options, dim=int(np.asarray(mean).size))
+    cls = get_class(options.pop("_target_"))
+    first, second = list(inspect.signature(cls).parameters)[:2]  # MORE(mean, cov, ...), CMAES(mean, cov_or_sigma, ...)
     return cls(**{first: mean, second: cov}, **options)
 
 
