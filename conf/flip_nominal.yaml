@@ -41,5 +41,5 @@ learning:
   # §2.5.2: a diagonal covariance "tuned based on preliminary data": each weight's sd moves its joint's
   # trajectory by at most this angle (rad; tactrl/learning/_common.py:exploration_cov).
   exploration_rad: [0.01, 0.01, 0.01]
-  workers: 1
+  workers: 1                      # >1: open-loop rollouts in worker processes (tactrl.envs.PageFlipRolloutPool)
   progress: true

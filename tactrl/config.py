@@ -254,7 +254,7 @@ class FlipLearningConfig:
     batch: int = 10  # fig. 2.5: mean and variance per batch of 10 rollouts
     eval_rollouts: int = 15  # table 2.1, figs. 2.7-2.8: 15 rollouts of the first and the last policy
     exploration_rad: list[float] = field(default_factory=lambda: [0.01, 0.01, 0.01])
-    workers: int = 1  # rollouts in parallel worker processes (1: in this process)
+    workers: int = 1  # open-loop rollouts in parallel worker processes (1: in this process; flip_adapt: 1 only)
     progress: bool = True
 
 

@@ -33,7 +33,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def traces(rollout):
     cat = lambda key: torch.cat([rollout[key][:1], rollout["next"][key]]).numpy()  # noqa: E731
-    return cat(("tactile", "pdc")), cat(("tactile", "electrodes")), cat(("state", "binder_markers"))
+    return cat(("tactile", "pdc")), cat(("tactile", "electrodes")), cat(("state", "binder_marker_yz"))
 
 
 def main() -> None:

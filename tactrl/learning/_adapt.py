@@ -161,7 +161,7 @@ class AdaptationProblem:
         records = []
         for i, ep in enumerate(episodes):
             rec = {f"reward_{c}": float(per[i, k]) for k, c in enumerate(self.representation.channels)}
-            rec.update(binder_mm=float(1e3 * np.nanmax(ep.binder_markers.mean(axis=1))),
+            rec.update(binder_mm=ep.binder_displacement_mm,
                        final_page_angle_deg=float(np.degrees(ep.page_angle[-1])), final_pinch_y_m=float(ep.pinch[-1, 0]),
                        clipped=float(ep.clipped), truncated=float(ep.truncated))
             y = self.goal_y(samples[i])
@@ -246,7 +246,8 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                                 "reference")
     total = rollout_budget(lc.rollouts, PAPER_UPDATES[goal_mode])
     if int(lc.workers) != 1:
-        raise LearningError("learning.workers: parallel rollout workers are not available yet (use 1)", "learning.workers")
+        raise LearningError("learning.workers: coupled rollouts are closed loop (each step needs the touch felt "
+                            "now) and run in this process; use 1", "learning.workers")
     env = instantiate(cfg.env, page=page, seed=skill.sensor_seed, _convert_="object")
     recorder = None
     try:

@@ -1,8 +1,8 @@
 """Page-flip rollouts for episodic policy search: run one policy for one episode, keep the traces learning needs.
 
 An :class:`Episode` holds the reset sample plus every step (``T + 1`` samples at 100 Hz): P_dc ``[T+1, 2]``,
-electrodes ``[T+1, 2, 19]`` (counts), binder markers ``[T+1, 3]`` (m), page angle ``[T+1]`` (rad), pinch pose
-``[T+1, 3]``, joints ``[T+1, 3]``. A rollout the env truncated early (MuJoCo instability) is padded to full
+electrodes ``[T+1, 2, 19]`` (counts), the binder markers' y–z displacement ``binder_yz [T+1, 3, 2]`` and its norm
+``binder_markers [T+1, 3]`` (m), page angle ``[T+1]`` (rad), pinch pose ``[T+1, 3]``, joints ``[T+1, 3]``. A rollout the env truncated early (MuJoCo instability) is padded to full
 length by holding its last valid sample and flagged ``truncated``, so every rollout of a search compares on the
 same grid (a truncated rollout's traces are what the sensors last read, as the env itself reports them).
 """
@@ -22,6 +22,7 @@ KEYS = {
     "pdc": ("tactile", "pdc"),
     "electrodes": ("tactile", "electrodes"),
     "binder_markers": ("state", "binder_markers"),
+    "binder_yz": ("state", "binder_marker_yz"),
     "page_angle": ("state", "page_angle"),
     "pinch": ("state", "pinch_pos"),
     "joints": ("joints", "pos"),
@@ -35,6 +36,7 @@ class Episode:
     pdc: np.ndarray
     electrodes: np.ndarray
     binder_markers: np.ndarray
+    binder_yz: np.ndarray
     page_angle: np.ndarray
     pinch: np.ndarray
     joints: np.ndarray
@@ -48,13 +50,21 @@ class Episode:
     def steps(self) -> int:
         return int(self.pdc.shape[0] - 1)
 
+    @property
+    def binder_displacement_mm(self) -> float:
+        """D_markers of eq. 2.20 (:func:`tactrl.sensors.binder_displacement_mm`, mm)."""
+        from ..sensors import binder_displacement_mm
+
+        return float(binder_displacement_mm(self.binder_yz))
+
     def flip_traces(self, step_s: float) -> dict[str, np.ndarray]:
         """The dict :func:`tactrl.data.flip_metrics` reads (time, P_dc, tuft electrodes, binder mm, angle deg)."""
         from ..sensors import APICAL_TUFT
 
         t = np.arange(self.pdc.shape[0]) * step_s
         return {"t_s": t, "pdc": self.pdc, "tuft": self.electrodes[:, :, [j - 1 for j in APICAL_TUFT]],
-                "binder_mm": 1e3 * self.binder_markers.mean(axis=1), "page_angle_deg": np.degrees(self.page_angle)}
+                "binder_mm": 1e3 * self.binder_markers.mean(axis=1), "binder_yz_m": self.binder_yz,
+                "page_angle_deg": np.degrees(self.page_angle)}
 
 
 def episode_from_rollout(rollout: TensorDictBase, steps: int, reset_seed: int, wall_s: float, step_s: float,

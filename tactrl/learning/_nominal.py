@@ -4,7 +4,9 @@ tactile + binder reward (eq. 2.15–2.20) learns a nominal page flip for one pag
 theta -> the 30 DMP weights (3 joints x 10 kernels, joint-major); the start is the env's home pose, the goal the
 demonstration's end (fixed: learning shapes the path, the page always ends flipped). Rollouts are open loop:
 the whole joint-target trajectory of a sample is computed at once (:meth:`tactrl.primitives.DMP.targets`) and
-played in :class:`tactrl.envs.PageFlipEnv` step by step.
+played by the env's one-call path (:meth:`tactrl.envs.PageFlipEnv.rollout_targets`, bit-identical to stepping
+it with :class:`~tactrl.primitives.DMPPolicy`), or ``learning.workers`` at a time in worker processes
+(:class:`tactrl.envs.PageFlipRolloutPool`, the same rollouts for the same seeds).
 
 The first and the last policy are each evaluated by ``eval_rollouts`` rollouts of their mean (the DMP the
 search would deploy; the same reset seeds for both, so before/after differ only by the policy). The world's
@@ -23,6 +25,7 @@ import numpy as np
 from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
+from ..envs import PageFlipRolloutPool
 from ..primitives import DMP, DMPParams, DMPPolicy, DemoParams, make_demonstrations
 from ..rewards import FeatureMoments, NominalRewardWeights, nominal_reward, tared_features
 from ..runs import RunDir
@@ -81,7 +84,7 @@ class NominalEvaluator:
             for ep in episodes:
                 self.moments.add(tared_features(ep.pdc, ep.electrodes))
         stack = lambda name: np.stack([getattr(ep, name) for ep in episodes])  # noqa: E731
-        reward = nominal_reward(stack("pdc"), stack("electrodes"), stack("binder_markers"), self.weights)
+        reward = nominal_reward(stack("pdc"), stack("electrodes"), stack("binder_yz"), self.weights)
         return episodes, reward
 
     def __call__(self, samples: np.ndarray, first: int):
@@ -130,11 +133,11 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     total = rollout_budget(lc.rollouts, PAPER_UPDATES[page])
     if int(lc.eval_rollouts) < 1 or int(lc.batch) < 1:
         raise LearningError("learning.eval_rollouts and learning.batch must be >= 1", "learning")
-    if int(lc.workers) != 1:
-        raise LearningError("learning.workers: parallel rollout workers are not available yet (use 1)", "learning.workers")
+    if int(lc.workers) < 1:
+        raise LearningError(f"learning.workers must be >= 1, got {lc.workers}", "learning.workers")
     weights = reward_weights(cfg, page)
     env = instantiate(cfg.env, page=page, seed=int(cfg.sensor_seed), _convert_="object")
-    recorder = None
+    recorder = pool = None
     try:
         steps = int(env.world.episode_steps)
         step_s = float(env.world.step_s)
@@ -143,7 +146,11 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         cov0 = exploration_cov(dmp, steps, step_s, list(lc.exploration_rad))
         search = make_search(cfg.search, theta0, cov0, int(cfg.seed))
         recorder = open_recorder(cfg, run, env, page, int(cfg.sensor_seed), "flip_nominal.mcap")
-        evaluator = NominalEvaluator(env, dmp, steps, weights, int(cfg.seed), recorder)
+        if int(lc.workers) > 1:  # the same rollouts as in this process, `workers` at a time (tactrl.envs)
+            env_kwargs = OmegaConf.to_container(cfg.env, resolve=True)
+            env_kwargs.update(page=page, seed=int(cfg.sensor_seed))
+            pool = PageFlipRolloutPool(env_kwargs, workers=int(lc.workers))
+        evaluator = NominalEvaluator(env, dmp, steps, weights, int(cfg.seed), recorder, pool)
         logger = run.logger(cfg.logger.kind)
         fingerprint = {"recipe": "flip_nominal", "page": page, "seed": int(cfg.seed), "sensor_seed": int(cfg.sensor_seed),
                        "dims": int(theta0.size), "search": search_fingerprint(search, cfg.search),
@@ -173,7 +180,7 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         for part, eps in (("initial", ep0), ("final", ep1)):
             save_traces(run.root / "traces" / f"{part}.npz", pdc=np.stack([e.pdc for e in eps]),
                         electrodes=np.stack([e.electrodes for e in eps]),
-                        binder_markers=np.stack([e.binder_markers for e in eps]),
+                        binder_yz=np.stack([e.binder_yz for e in eps]),
                         page_angle=np.stack([e.page_angle for e in eps]), pinch=np.stack([e.pinch for e in eps]),
                         joints=np.stack([e.joints for e in eps]))
         goal_pose = env.arm.fk(learned.goal)
@@ -213,6 +220,8 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
                  summary["realtime_factor"], run.root)
         return summary
     finally:
+        if pool is not None:
+            pool.close()
         if recorder is not None:
             recorder.close()
         env.close()

@@ -1,7 +1,6 @@
 """Tactile rewards of dissertation §2.4.4–2.4.5 and the tactile representations of §2.4.6."""
 
 from ._adaptation import trace_reward
-from ._binder import binder_displacement_mm
 from ._errors import RepresentationError, RewardError
 from ._nominal import (DemoRewardStats, NominalReward, NominalRewardWeights, calibrate_nominal_weights,
                        electrode_shift, nominal_reward, pdc_shift)
@@ -20,7 +19,6 @@ __all__ = [
     "PCARepresentation",
     "RepresentationError",
     "RewardError",
-    "binder_displacement_mm",
     "calibrate_nominal_weights",
     "electrode_shift",
     "fit_representation",

@@ -8,10 +8,11 @@ Legend (symbol -> code), per rollout of n BioTac samples i at the sampling rate 
     R_E = -sigma (Lambda_1 + Lambda_2)^2                                     eq. 2.18   ``.electrode``, sigma -> ``sigma``
     Lambda_d = max_i 1 / (19 phi) sum_{j=1}^{19} |E_j^{i+1} - E_j^i|         eq. 2.19   ``.lam [.., 2]``
     R_markers = -lambda D_markers                                            eq. 2.20   ``.markers``, lambda -> ``lam``
+    D_markers: :func:`tactrl.sensors.binder_displacement_mm` (the world's one definition: the y–z distance the
+    three binder markers travelled, summed over markers and 100 Hz steps, mm)
 
 Units: P_dc and E_j in BioTac counts (12-bit), phi in Hz, so Gamma and Lambda are counts / Hz as eq. 2.17/2.19
-are printed (the per-sample shift divided by the rate); D_markers in mm (:func:`binder_displacement_mm`, the
-unit of table 2.1). alpha, sigma, lambda are positive magnitudes; the minus signs are in the equations (§2.5.2
+are printed (the per-sample shift divided by the rate); D_markers in mm (the unit of table 2.1). alpha, sigma, lambda are positive magnitudes; the minus signs are in the equations (§2.5.2
 prints them as -0.0075, -2.5, ...).
 
 Calibration (why the defaults are not §2.5.2's numbers). With the paper's alpha = 0.0075, lambda = 2.5 and
@@ -41,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from ._binder import binder_displacement_mm
+from ..sensors import binder_displacement_mm
 from ._errors import RewardError
 
 N_ELECTRODES = 19
@@ -103,14 +104,20 @@ def electrode_shift(electrodes: np.ndarray | torch.Tensor, phi_hz: float = 100.0
     return (np.abs(np.diff(e, axis=-3)).sum(axis=-1) / (N_ELECTRODES * float(phi_hz))).max(axis=-2)
 
 
-def nominal_reward(pdc, electrodes, binder_markers_m, weights: NominalRewardWeights) -> NominalReward:
-    """Eq. 2.15–2.20 for rollouts: ``pdc [..., n, 2]``, ``electrodes [..., n, 2, 19]`` (counts) and
-    ``binder_markers_m [..., n, 3]`` (per-marker y–z displacement since reset, m)."""
+def _marker_track(binder_yz_m) -> np.ndarray:
+    x = np.asarray(binder_yz_m.detach().cpu() if isinstance(binder_yz_m, torch.Tensor) else binder_yz_m,
+                   dtype=np.float64)
+    if x.ndim < 3 or x.shape[-1] != 2 or x.shape[-3] < 2:
+        raise RewardError(f"binder_yz must be [..., n >= 2, markers, 2] (y, z in m), got {list(x.shape)}", "binder_yz")
+    return x
+
+
+def nominal_reward(pdc, electrodes, binder_yz_m, weights: NominalRewardWeights) -> NominalReward:
+    """Eq. 2.15–2.20 for rollouts: ``pdc [..., n, 2]``, ``electrodes [..., n, 2, 19]`` (counts) and the binder
+    markers' y–z track ``binder_yz_m [..., n, 3, 2]`` (m; ``("state","binder_marker_yz")``)."""
     gamma = pdc_shift(pdc, weights.phi_hz)
     lam = electrode_shift(electrodes, weights.phi_hz)
-    d = binder_displacement_mm(binder_markers_m)
-    if not np.isfinite(d).all():
-        raise RewardError("binder_markers hold no finite sample (unstable physics)", "binder_markers")
+    d = np.asarray(binder_displacement_mm(_marker_track(binder_yz_m)), dtype=np.float64)
     r_p = -float(weights.alpha) * gamma.sum(axis=-1) ** 2
     r_e = -float(weights.sigma) * lam.sum(axis=-1) ** 2
     r_m = -float(weights.lam) * d
@@ -128,9 +135,9 @@ class DemoRewardStats:
     binder_mm: np.ndarray
 
     @classmethod
-    def from_traces(cls, pdc, electrodes, binder_markers_m, phi_hz: float = 100.0) -> "DemoRewardStats":
+    def from_traces(cls, pdc, electrodes, binder_yz_m, phi_hz: float = 100.0) -> "DemoRewardStats":
         return cls(gamma_sq=pdc_shift(pdc, phi_hz).sum(-1) ** 2, lam_sq=electrode_shift(electrodes, phi_hz).sum(-1) ** 2,
-                   binder_mm=binder_displacement_mm(binder_markers_m))
+                   binder_mm=np.asarray(binder_displacement_mm(_marker_track(binder_yz_m)), dtype=np.float64))
 
 
 def calibrate_nominal_weights(warping: DemoRewardStats, aggressive: DemoRewardStats, phi_hz: float = 100.0,

@@ -113,19 +113,23 @@ def plot_nominal_before_after(before, after, step_s: float, tau_s: float, folder
     axes[0].legend(fontsize=8)
     fig.tight_layout()
     paths.append(_save(fig, folder / "pdc.png"))
-    # table 2.1 as a plot: binder displacement over time and its maximum
+    # table 2.1 as a plot: D_markers (the markers' y-z travel, summed) accumulating over time, and its total
+    def travel(ep):
+        steps = np.linalg.norm(np.diff(np.nan_to_num(ep.binder_yz), axis=0), axis=-1).sum(axis=-1)
+        return 1e3 * np.concatenate([[0.0], np.cumsum(steps)])
+
     fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(11, 3.8), gridspec_kw={"width_ratios": [3, 1]})
-    draw(ax0, before, lambda ep: 1e3 * ep.binder_markers.mean(axis=1), BEFORE, "first policy")
-    draw(ax0, after, lambda ep: 1e3 * ep.binder_markers.mean(axis=1), AFTER, "last policy")
+    draw(ax0, before, travel, BEFORE, "first policy")
+    draw(ax0, after, travel, AFTER, "last policy")
     ax0.set_xlabel("time (s)")
-    ax0.set_ylabel("binder displacement (mm)")
+    ax0.set_ylabel("D_markers so far (mm)")
     ax0.grid(alpha=0.3)
     ax0.legend(fontsize=8)
-    d0 = [1e3 * ep.binder_markers.mean(axis=1).max() for ep in before]
-    d1 = [1e3 * ep.binder_markers.mean(axis=1).max() for ep in after]
+    d0 = [ep.binder_displacement_mm for ep in before]
+    d1 = [ep.binder_displacement_mm for ep in after]
     ax1.bar([0, 1], [np.mean(d0), np.mean(d1)], yerr=[np.std(d0), np.std(d1)], color=[BEFORE, AFTER], capsize=4)
     ax1.set_xticks([0, 1], ["before", "after"])
-    ax1.set_title("D (mm), mean ± sd")
+    ax1.set_title("D_markers (mm), mean ± sd")
     fig.tight_layout()
     paths.append(_save(fig, folder / "binder_displacement.png"))
     paths.append(plot_paths({"first policy": before, "last policy": after}, folder / "gripper_path.png",

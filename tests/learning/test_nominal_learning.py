@@ -27,3 +27,29 @@ def test_a_short_nominal_learning_run_improves_the_mean_reward_over_its_first_po
     last = np.mean([c["mean"] for c in curve[-2:]])
     assert last > 0.5 * pool, (pool, last)  # rewards are negative: half the penalty or less
     assert summary["final"]["reward_mean"] > pool
+
+
+@pytest.mark.slow
+def test_rollouts_in_worker_processes_score_like_rollouts_in_this_process():
+    """learning.workers=2 plays the same trajectories with the same reset seeds in a PageFlipRolloutPool: the
+    rewards and the accumulated normalisation moments are the same, bit for bit."""
+    from tactrl.envs import PageFlipEnv, PageFlipRolloutPool
+    from tactrl.learning import NominalEvaluator
+    from tactrl.learning._common import exploration_cov
+    from tactrl.learning._nominal import demo_dmp
+    from tactrl.rewards import NominalRewardWeights
+
+    cfg = composed("flip_nominal", ["env.world.episode_steps=40"])
+    env = PageFlipEnv(page="large", seed=0, world={"episode_steps": 40})
+    dmp, _ = demo_dmp(cfg, env)
+    rng = np.random.default_rng(0)
+    samples = rng.multivariate_normal(dmp.theta, exploration_cov(dmp, 40, 0.01, [0.01] * 3), size=3)
+    w = NominalRewardWeights(alpha=3.0, sigma=4.0, lam=0.01)
+    serial = NominalEvaluator(env, dmp, 40, w, seed=5)
+    r1, *_ = serial(samples, 0)
+    with PageFlipRolloutPool({"page": "large", "seed": 0, "world": {"episode_steps": 40}}, workers=2) as pool:
+        parallel = NominalEvaluator(env, dmp, 40, w, seed=5, pool=pool)
+        r2, *_ = parallel(samples, 0)
+    np.testing.assert_array_equal(r1, r2)
+    np.testing.assert_array_equal(serial.moments.outer, parallel.moments.outer)
+    env.close()

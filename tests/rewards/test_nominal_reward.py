@@ -5,8 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tactrl.rewards import (DemoRewardStats, NominalRewardWeights, RewardError, binder_displacement_mm,
-                            calibrate_nominal_weights, electrode_shift, nominal_reward, pdc_shift)
+from tactrl.rewards import (DemoRewardStats, NominalRewardWeights, RewardError, calibrate_nominal_weights,
+                            electrode_shift, nominal_reward, pdc_shift)
 
 
 def synthetic():
@@ -18,7 +18,12 @@ def synthetic():
     e[1, 1, 6:10] = [38.0, -38.0, 0.0, 0.0]  # bottom: two tuft electrodes, sum |dE| = 76 -> mean 4
     e[2, 1, 6:10] = [38.0, -38.0, 0.0, 0.0]
     e[3, 1, 6:10] = [0.0, 0.0, 0.0, 0.0]
-    markers = np.array([[0.0, 0.0, 0.0], [0.001, 0.002, 0.003], [0.004, 0.004, 0.001], [0.002, 0.002, 0.002]])
+    # marker y-z tracks [n=4, 3 markers, 2] (m): marker 0 moves 3-4-5 mm then back 5 mm, marker 1 1 mm up only
+    markers = np.zeros((4, 3, 2))
+    markers[1, 0] = [0.003, 0.004]
+    markers[2, 0] = [0.003, 0.004]
+    markers[3, 0] = [0.0, 0.0]
+    markers[2:, 1] = [0.0, 0.001]
     return pdc, e, markers
 
 
@@ -27,7 +32,7 @@ def test_the_reward_equals_a_hand_computation():
     phi = 100.0
     gamma = np.array([5.0, 3.0]) / phi  # eq. 2.17: max |dP_dc| / phi per finger
     lam = np.array([19.0, 4.0]) / phi  # eq. 2.19: max_i (1 / (19 phi)) sum_j |dE_j|
-    d_mm = 1e3 * max(0.0, 0.002, 0.003, 0.002)  # max over time of the mean over markers, mm
+    d_mm = 5.0 + 5.0 + 1.0  # D_markers: y-z travel summed over markers and steps (tactrl.sensors), mm
     w = NominalRewardWeights(alpha=2.0, sigma=3.0, lam=0.5, phi_hz=phi)
     r = nominal_reward(pdc, e, markers, w)
     np.testing.assert_allclose(r.gamma, gamma)
@@ -49,12 +54,6 @@ def test_the_reward_batches_over_rollouts():
     assert batch.total[1] == pytest.approx(float(one.total))
     np.testing.assert_allclose(pdc_shift(2 * pdc), 2 * pdc_shift(pdc))
     np.testing.assert_allclose(electrode_shift(np.stack([e, e]))[0], electrode_shift(e))
-
-
-def test_binder_displacement_skips_unstable_samples():
-    x = np.array([[0.0, 0.0, 0.0], [0.003, 0.003, 0.003], [np.nan, np.nan, np.nan]])
-    assert binder_displacement_mm(x) == pytest.approx(3.0)
-    assert np.isnan(binder_displacement_mm(np.full((2, 3), np.nan)))
 
 
 def test_calibration_puts_the_terms_in_the_stated_proportions():
@@ -86,7 +85,7 @@ def test_the_packaged_weights_make_the_tactile_terms_dominate():
     (dict(pdc=np.zeros((4, 3))), "pdc must be"),
     (dict(electrodes=np.zeros((4, 2, 18))), "electrodes must be"),
     (dict(pdc=np.full((4, 2), np.nan)), "pdc must be finite"),
-    (dict(markers=np.zeros((4, 2))), "binder_markers must be"),
+    (dict(markers=np.zeros((4, 3))), "binder_yz must be"),
 ])
 def test_when_traces_are_malformed_expect_an_error_naming_them(bad, match):
     pdc, e, markers = synthetic()
