@@ -16,12 +16,13 @@ are printed (the per-sample shift divided by the rate); D_markers in mm (the uni
 prints them as -0.0075, -2.5, ...).
 
 Calibration (why the defaults are not §2.5.2's numbers). With the paper's alpha = 0.0075, lambda = 2.5 and
-sigma = 0.0125 (large) / 0.05 (small), the simulated BioTac's counts make the tactile terms sum to <= 0.013 on
-every demonstration while the marker term is 2.6–113 (D in mm) — the reverse of what §2.5.2 says ("the
-improvement in the tactile reward components play a major role", the binder's "negative effects ... are dwarfed
-by the significant improvements in the tactile reward components"). The paper's weights were tuned to its
-sensors' counts; ours are re-derived from measured demonstration statistics (:func:`calibrate_nominal_weights`,
-``tools/calibrate_flip_reward.py``) so the terms stand in the text's proportions:
+sigma = 0.0125 (large) / 0.05 (small), the simulated BioTac's counts make the tactile terms sum to <= 0.2 on
+every demonstration family of the page world (20-sheet stack) while the marker term is 44–670 (D in mm) — the
+reverse of what §2.5.2 says ("the improvement in the tactile reward components play a major role", the
+binder's "negative effects ... are dwarfed by the significant improvements in the tactile reward components").
+The paper's weights were tuned to its sensors' counts; ours are re-derived from measured demonstration
+statistics (:func:`calibrate_nominal_weights`, ``tools/calibrate_flip_reward.py``) so the terms stand in the
+text's proportions:
 
 1. per page size, alpha and sigma make the P_dc and electrode terms of the *warping* demonstrations (the
    demonstration learning starts from, §2.4.4) each -1 on average: the two tactile channels weigh alike, and
