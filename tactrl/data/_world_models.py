@@ -317,11 +317,11 @@ def _grid(obs_dim: int) -> np.ndarray:
 def world_model_plots(folder: Path, model, gp: LatentSVGP, val: EpisodeFrames, starts: torch.Tensor, errors: dict,
                       history: dict, kind: str, seed: int, plots: dict) -> None:
     """Learning curves, latent space, field reconstruction and the per-run box plot under ``folder``."""
-    from ..viz import plot_field_reconstruction, plot_latent_space, plot_learning_curves, plot_open_loop_boxes
+    from ..viz import plot_field_reconstruction, plot_latent_space, plot_training_curves, plot_open_loop_boxes
 
     label = f"{kind} seed {seed}"
     if "world_model" in history and kind == "static":
-        plot_learning_curves({label: history["world_model"]}, [
+        plot_training_curves({label: history["world_model"]}, [
             ("train_recon", "(I) reconstruction NLL"), ("train_transition", "(II) GP transition NLL"),
             ("train_neg_entropy", "(III) negative entropy"), (["val_open_loop", "val_hold"], "validation: open-loop")],
             folder / "learning_curves.png", title="static model (fig. 3.5)")
@@ -329,10 +329,10 @@ def world_model_plots(folder: Path, model, gp: LatentSVGP, val: EpisodeFrames, s
         panels = [("train_nll", "latent SVGP: negative ELBO"), (["val_open_loop", "val_hold"], "validation: open-loop")]
         hist = {label: history.get("latent_gp", [])}
         if "world_model" in history:
-            plot_learning_curves({label: history["world_model"]}, [
+            plot_training_curves({label: history["world_model"]}, [
                 (["train_recon", "val_recon"], "(I) reconstruction NLL"), (["train_kl", "val_kl"], "(II) KL")],
                 folder / "learning_curves_rssm.png", title="RSSM (fig. 3.8, left)")
-        plot_learning_curves(hist, panels, folder / "learning_curves.png", title="latent SVGP (fig. 3.8)")
+        plot_training_curves(hist, panels, folder / "learning_curves.png", title="latent SVGP (fig. 3.8)")
     w_max = max(errors)
     n_traj = min(int(plots["trajectories"]), starts.numel())
     pick = starts[torch.linspace(0, starts.numel() - 1, n_traj).round().long()]
@@ -385,7 +385,7 @@ def compare_world_model_runs(runs: list[Path], out_dir: str | Path) -> dict[str,
     """Pool the per-sequence errors of finished ``train_world_model`` runs by model over seeds; write fig. 3.11
     (``plots/fig3_11_open_loop_errors.png``), per-model learning curves over seeds and ``summary.json``."""
     from ..models import summarize_errors
-    from ..viz import plot_learning_curves, plot_open_loop_boxes
+    from ..viz import plot_training_curves, plot_open_loop_boxes
 
     out = RunDir(out_dir)
     pooled: dict[str, dict[int, list]] = {}
@@ -425,7 +425,7 @@ def compare_world_model_runs(runs: list[Path], out_dir: str | Path) -> dict[str,
         else:
             panels = [("train_nll", "SVGP negative ELBO"), ("val_open_loop", "validation loss")]
             title = "sequential model: latent SVGP over seeds (fig. 3.8)"
-        plot_learning_curves(hist, panels, out.plots / f"learning_curves_{kind}.png", title=title)
+        plot_training_curves(hist, panels, out.plots / f"learning_curves_{kind}.png", title=title)
     summary: dict[str, Any] = {"validation": validation, "per_seed": per_seed, "runs": paths}
     if "rssm" in validation and "static" in validation:
         summary["rssm_over_static_median"] = {

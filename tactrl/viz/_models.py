@@ -18,7 +18,7 @@ SEED_COLOURS = ("tab:purple", "tab:red", "tab:green", "tab:blue", "tab:orange", 
 MODEL_COLOURS = {"static": "tab:orange", "rssm": "tab:blue"}
 
 
-def plot_learning_curves(histories: Mapping[str, Sequence[Mapping[str, float]]],
+def plot_training_curves(histories: Mapping[str, Sequence[Mapping[str, float]]],
                          panels: Sequence[tuple[str | Sequence[str], str]], path: str | Path, title: str = "") -> Path:
     """One panel per ``(keys, title)``; each history (one per seed or run, labelled by its key) is a line per key.
 
