@@ -4,6 +4,8 @@ demonstration families on each page size, measure what the BioTacs and the binde
 Per rollout (BioTac counts at 100 Hz, fingers f, apical-tuft electrodes j in 7..10, steps t):
 
     max_dpdc       = max_{t,f}   |P_dc[t, f] - P_dc[t-1, f]|           largest 10 ms pressure jump (counts)
+    max_pdc_shift  = max_{t,f}   |P_dc[t, f] - P_dc[0, f]|             largest shift from the start (counts): what
+                                                                       the apical-tuft plots' P_dc panels show
     max_delectrode = max_{t,f,j} |E_j[t, f] - E_j[t-1, f]|             largest 10 ms electrode jump (counts)
     binder_displacement_mm = D_markers of eq. 2.20 (mm): the y–z distance the binder markers travelled, summed
                              over markers and steps (tactrl.sensors.binder_displacement_mm, the reward's D too)
@@ -35,6 +37,25 @@ from ..sensors import APICAL_TUFT, binder_displacement_mm
 log = logging.getLogger(__name__)
 TUFT = [j - 1 for j in APICAL_TUFT]  # 0-based electrode indices 6..9
 METRICS = ("max_dpdc", "max_delectrode", "binder_displacement_mm", "final_page_angle_deg")
+# summary.json's "legend": what each per-rollout figure is, with its units (the key names are kept for the
+# tests and tools that read them; where a plot shows a different quantity, the legend says so)
+METRIC_LEGEND = {
+    "max_dpdc": "largest 10 ms jump |P_dc[t] - P_dc[t-1]| over time and both fingers (counts); the plots show the "
+                "shift from the start instead: max_pdc_shift",
+    "max_pdc_shift": "largest shift |P_dc[t] - P_dc[0]| over time and both fingers (counts): the P_dc panels of "
+                     "plots/apical_tuft_<page>.png",
+    "max_delectrode": "largest 10 ms jump of an apical-tuft electrode E7-E10, either finger (counts)",
+    "binder_displacement_mm": "D_markers of eq. 2.20: y-z distance the binder markers travelled, summed over markers "
+                              "and steps (mm)",
+    "max_binder_mm": "largest mean net offset of the binder markers from their start (mm): "
+                     "plots/binder_displacement.png",
+    "final_binder_mm": "mean net offset of the binder markers at the end (mm)",
+    "final_page_angle_deg": "page angle, spine -> free edge, at the end (deg)",
+    "max_page_angle_deg": "largest page angle during the rollout (deg)",
+    "*_late": "the same maximum over t >= 0.5 x move time (near the end of the move)",
+    "*_early": "the same maximum over t < 0.3 x move time",
+    "*_std": "standard deviation over the family's rollouts (per-family figures are means)",
+}
 
 
 def rollout_demo(env, demo: Demonstration, max_steps: int | None = None) -> TensorDictBase:
@@ -89,6 +110,7 @@ def flip_metrics(traces: dict[str, np.ndarray], move_s: float, late_fraction: fl
     angle = traces["page_angle_deg"]
     return {
         "max_dpdc": float(dp.max()),
+        "max_pdc_shift": float(np.abs(traces["pdc"] - traces["pdc"][:1]).max()),
         "max_delectrode": float(de.max()),
         "binder_displacement_mm": float(binder_displacement_mm(traces["binder_yz_m"])),
         "max_binder_mm": float(np.nanmax(traces["binder_mm"])),
@@ -149,7 +171,8 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         raise ValueError(f"flip.rollouts must be >= 1, got {n}")
     demo_params = _demo_params(c.get("demos"))
     logger = run.logger(cfg.logger.kind)
-    summary: dict[str, Any] = {"seed": int(cfg.seed), "rollouts": n, "pages": pages, "families": families}
+    summary: dict[str, Any] = {"seed": int(cfg.seed), "rollouts": n, "pages": pages, "families": families,
+                               "legend": dict(METRIC_LEGEND)}
     all_traces: dict[str, dict[str, list]] = {}
     start = time.perf_counter()
     sim_s = 0.0

@@ -19,6 +19,13 @@ def test_flip_demos_writes_summary_plots_and_metrics(recipe, tmp_path):
             assert isinstance(fam[key], float), (family, key)
         assert fam["rollouts"] == 1
     assert summary["small"]["semi_circular"]["final_page_angle_deg"] > 150.0
+    # every figure a family reports is explained, with units, in summary["legend"] (max_dpdc is a jump, not the
+    # shift the plot shows)
+    legend = summary["legend"]
+    for key in summary["small"]["warping"]:
+        if key != "rollouts":
+            assert key in legend or "*_" + key.rsplit("_", 1)[-1] in legend, key
+    assert "max_pdc_shift" in legend["max_dpdc"]
     assert (out / "plots" / "apical_tuft_small.png").stat().st_size > 20_000
     assert (out / "plots" / "binder_displacement.png").stat().st_size > 10_000
     assert list((out / "metrics").rglob("*.csv")), "metrics/ holds the TorchRL CSV logger's scalars"
