@@ -61,22 +61,23 @@ def _marker_fields_figure(markers_mm: np.ndarray, grid_mm: np.ndarray, titles: S
     norm = Normalize(vmin=0.0, vmax=top if top > 0 else 1.0)
     ref_mm = _reference_length(top)
     fig, axes = plt.subplots(1, k, figsize=(3.2 * k + 1.2, 3.4), squeeze=False)
-    q = None
+    quivers = []
     for i, ax in enumerate(axes[0]):
         u = fields[i]
         q = ax.quiver(grid[:, 0], grid[:, 1], u[:, 0], u[:, 1], mag[i], angles="xy", scale_units="xy",
                       scale=1.0 / scale, cmap=MARKER_FIELD_CMAP, norm=norm)
+        quivers.append(q)
         ax.scatter(grid[:, 0], grid[:, 1], s=2, c="0.6")
         ax.set_aspect("equal")
         ax.set_xticks([])
         ax.set_yticks([])
         ax.set_title(titles[i] if titles else f"field {i}", fontsize=9)
-    assert q is not None
-    axes[0, -1].quiverkey(q, 0.05, -0.08, ref_mm, f"{ref_mm:g} mm displacement", labelpos="E", coordinates="axes",
-                          color="k", fontproperties={"size": 8})  # coordinates of q's axes: the last panel
+    # the length key under the first panel (every panel draws to the same scale), the rest-marker key under the last
+    axes[0, 0].quiverkey(quivers[0], 0.05, -0.08, ref_mm, f"{ref_mm:g} mm displacement", labelpos="E",
+                         coordinates="axes", color="k", fontproperties={"size": 8})
     rest = Line2D([], [], ls="", marker="o", ms=3, color="0.6", label="marker at rest")
     axes[0, -1].legend(handles=[rest], loc="upper right", bbox_to_anchor=(1.0, -0.02), fontsize=8, frameon=False)
-    fig.colorbar(q, ax=list(axes[0]), label="arrow colour: displacement |u| (mm)", shrink=0.9)
+    fig.colorbar(quivers[0], ax=list(axes[0]), label="arrow colour: displacement |u| (mm)", shrink=0.9)
     fig.suptitle(f"GelSight marker displacement (arrows x{scale:g} their length)", fontsize=10)
     return fig
 
