@@ -44,12 +44,13 @@ def _tuft_figure(traces: dict[str, list[dict[str, np.ndarray]]], title: str = ""
         axes[0, f].set_ylabel("counts")
         axes[1, f].set_ylabel("P_dc shift from start (counts)")
         axes[1, f].set_xlabel("time (s)")
-        axes[1, f].set_title(f"{name} finger: P_dc - P_dc(0); summary.json max_pdc_shift = its largest |value|, "
-                             "max_dpdc = its largest 10 ms jump", fontsize=8)
+        axes[1, f].set_title(f"{name} finger: P_dc shift (peak |shift|: max_pdc_shift)", fontsize=9)
     axes[0, 0].legend(loc="best", fontsize=8)
     if title:
         fig.suptitle(title)
     fig.tight_layout()
+    fig.text(0.5, -0.01, "summary.json: max_pdc_shift = largest |P_dc - P_dc(0)| as plotted here; "
+             "max_dpdc = largest 10 ms jump |P_dc[t] - P_dc[t-1]| of the same traces", ha="center", va="top", fontsize=8)
     return fig
 
 
@@ -73,9 +74,9 @@ def _binder_figure(traces: dict[str, dict[str, list[dict[str, np.ndarray]]]]) ->
         ax.set_title(f"{page} page")
         ax.set_xlabel("time (s)")
         ax.grid(alpha=0.3)
-    axes[0, 0].set_ylabel("binder markers: mean net offset from start (mm)")
+    axes[0, 0].set_ylabel("mean net offset from start (mm)")
     axes[0, 0].legend(loc="best", fontsize=8)
-    fig.suptitle("binder markers' net offset (summary.json max_binder_mm = its peak; binder_displacement_mm = "
-                 "D_markers, eq. 2.20: travel summed over markers and steps)", fontsize=9)
+    fig.suptitle("binder markers' net offset from their start; summary.json: max_binder_mm = its peak,\n"
+                 "binder_displacement_mm = D_markers (eq. 2.20), the travel summed over markers and steps", fontsize=9)
     fig.tight_layout()
     return fig

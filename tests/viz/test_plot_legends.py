@@ -68,8 +68,9 @@ def test_tuft_plot_labels_pdc_as_the_shift_and_names_the_summary_keys():
     pdc_axes = [ax for ax in fig.axes if "P_dc" in ax.get_ylabel()]
     assert len(pdc_axes) == 2
     for ax in pdc_axes:
-        assert "shift" in ax.get_ylabel()
-        assert "max_pdc_shift" in ax.get_title() and "max_dpdc" in ax.get_title()
+        assert "shift" in ax.get_ylabel() and "max_pdc_shift" in ax.get_title()
+    note = " ".join(t.get_text() for t in fig.texts)
+    assert "max_pdc_shift" in note and "max_dpdc" in note and "10 ms jump" in note
 
 
 def test_binder_plot_says_it_shows_the_net_offset_not_d_markers():
