@@ -68,7 +68,7 @@ def rebuild_buffer(files: list[Path], path: Path, slice_len: int, **filters) -> 
     save_buffer(buffer, path)
     out: dict[str, Any] = {"dir": str(path), "transitions": len(buffer), "episodes": n_eps, "slice_len": slice_len}
     if min(lengths) >= slice_len:
-        seq = buffer.sample(2 * slice_len).reshape(-1, slice_len)
+        seq = buffer.sample().reshape(-1, slice_len)  # its own batch (a size here would make torchrl warn)
         out["sampled_sequences_within_one_episode"] = bool((seq[TRAJ_KEY] == seq[TRAJ_KEY][:, :1]).all())
     return out
 

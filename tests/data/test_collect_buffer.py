@@ -52,7 +52,7 @@ def test_saved_buffer_reopens_in_place_and_appends(tmp_path):
     final = load_sequence_buffer(tmp_path / "b", slice_len=5)
     x = final[:]["x"].squeeze(-1)
     torch.testing.assert_close(x, torch.cat([torch.arange(20.0), torch.arange(100.0, 120.0)]))
-    seq = final.sample(10).reshape(2, 5)
+    seq = final.sample().reshape(-1, 5)
     assert torch.all(seq[TRAJ_KEY] == seq[TRAJ_KEY][:, :1])
 
 

@@ -34,7 +34,7 @@ def test_collect_writes_a_complete_run_folder(recipe, tmp_path):
     assert len(buf) == 120
     data = buf[:]
     assert data["observation"].shape == (120, 260) and torch.isfinite(data["observation"]).all()
-    seq = buf.sample(100).reshape(2, 50)
+    seq = buf.sample().reshape(-1, 50)  # the buffer's own batch: 4 sequences of 50
     assert torch.all(seq["collector", "traj_ids"] == seq["collector", "traj_ids"][:, :1])
 
 

@@ -40,7 +40,7 @@ def test_collect_records_by_default_and_replay_reproduces_it(recipe, tmp_path):
         assert torch.equal(got.get(key), buf.get(key)), key
     # and trains from disk
     ds = McapDataset(run / "recordings", slice_len=10, root=tmp_path / "ds")
-    seq = ds.sample(20).reshape(2, 10)
+    seq = ds.sample().reshape(-1, 10)
     assert (seq[TRAJ_KEY] == seq[TRAJ_KEY][:, :1]).all()
 
     out = tmp_path / "replay"

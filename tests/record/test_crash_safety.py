@@ -38,7 +38,9 @@ def _run_and_signal(tmp_path: Path, sig: int, delay_s: float, signals: bool) -> 
         time.sleep(0.02)
     time.sleep(delay_s)
     proc.send_signal(sig)
-    rc = proc.wait(timeout=60)
+    _, err = proc.communicate(timeout=60)  # reads and closes the stderr pipe (no unclosed-file warning)
+    rc = proc.returncode
+    assert rc is not None, err.decode()[-2000:]
     steps, messages, durable = map(int, status.read_text().split())
     return out, (steps, messages, durable), rc
 
