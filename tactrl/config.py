@@ -373,6 +373,7 @@ __all__ = [
     "ConfigError",
     "validate_collect",
     "validate_recorder",
+    "validate_seed",
     # ---- models ----
     "AugmentConfig",
     "EvalConfig",
@@ -417,11 +418,19 @@ def validate_recorder(rc: Any, key_shapes: dict[str, tuple[int, ...]] | None = N
                   f"an axis of the key's per-step shape {list(shape)} (-{len(shape)}..{len(shape) - 1})", v["axis"])
 
 
+def validate_seed(cfg: Any, key: str = "seed") -> None:
+    """The run's top-level ``seed``: an integer >= 0 (numpy's SeedSequence and torch take no negative seed)."""
+    value = cfg.get(key) if hasattr(cfg, "get") else getattr(cfg, key)
+    ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    _need(ok, key, "an integer seed >= 0", value)
+
+
 def validate_collect(cfg: Any, episode_steps: int | None = None, action_shape: tuple[int, ...] | None = None,
                      key_shapes: dict[str, tuple[int, ...]] | None = None) -> None:
     """Check the collect recipe's config at start (before any run-folder content is made); the env's
     ``episode_steps``, ``action_shape`` and recorded ``key_shapes`` (from a probe env) check agreement."""
     c = cfg.collect
+    validate_seed(cfg)
     _need(int(c.rollouts) >= 1, "collect.rollouts", "a number of episodes >= 1", c.rollouts)
     _need(int(c.num_envs) >= 1, "collect.num_envs", "a number of envs >= 1", c.num_envs)
     _need(int(c.slice_len) >= 1, "collect.slice_len", "a sequence length >= 1", c.slice_len)

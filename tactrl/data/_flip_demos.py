@@ -133,8 +133,9 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     """Run the flip-demos recipe in ``run_dir``; returns (and writes) ``summary.json``."""
     from ..viz import plot_binder_displacement, plot_tuft_traces
 
-    from ..config import validate_recorder
+    from ..config import validate_recorder, validate_seed
 
+    validate_seed(cfg)
     if cfg.get("recorder") is not None:
         validate_recorder(cfg.recorder)
     run = RunDir(run_dir)

@@ -52,7 +52,7 @@ def test_when_folder_is_not_a_tactrl_run_expect_refusal_naming_it(tmp_path):
     ("collect.rollouts=-1", "collect.rollouts"), ("collect.num_envs=0", "collect.num_envs"),
     ("collect.slice_len=1000", "collect.slice_len"), ("recorder.chunk_kib=0", "recorder.chunk_kib"),
     ("+recorder.multirate.observation={axis: 1, rate_hz: 100}", "recorder.multirate.observation.axis"),
-    ("env=page_flip", "env"), ("recorder.compression=brotli", "recorder.compression"),
+    ("env=page_flip", "env"), ("recorder.compression=brotli", "recorder.compression"), ("seed=-1", "seed"),
 ])
 def test_when_a_config_value_is_out_of_range_expect_config_error_naming_the_key_and_no_run_content(
         tmp_path, override, key):
@@ -112,3 +112,14 @@ def test_when_resume_is_asked_of_a_finished_run_expect_its_recording_untouched(t
     summary = collect_run(cfg("resume=true"), tmp_path)
     assert summary["episodes"] == 3 and _tree(tmp_path / "recordings") == before
     assert json.loads((tmp_path / "summary.json").read_text())["pairs"] == 60
+
+
+def test_when_flip_demos_gets_a_negative_seed_expect_config_error_naming_seed_and_no_run_content(tmp_path):
+    from tactrl.data import flip_demos_run
+
+    register_configs()
+    with initialize_config_dir(config_dir=str(ROOT / "conf"), version_base="1.3"):
+        bad = compose("flip_demos", overrides=["seed=-3", "flip.rollouts=1", "flip.pages=[small]"])
+    with pytest.raises(ConfigError, match=r"^seed: expected an integer seed >= 0, got -3$"):
+        flip_demos_run(bad, tmp_path)
+    assert list(tmp_path.iterdir()) == []
