@@ -36,8 +36,8 @@ from ._errors import (
     TruncatedRecordingError, UnknownSchemaError,
 )
 from ._schema import (
-    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, Episode, TensorView, from_wire, parse_shape, schema_wire,
-    shape_bytes, torch_dtype,
+    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, Episode, TensorView, as_key, from_wire, parse_shape,
+    schema_wire, shape_bytes, torch_dtype,
 )
 
 Key = tuple[str, ...]
@@ -409,8 +409,7 @@ def iter_episodes(paths: str | Path | Iterable[str | Path], *, topics: Iterable[
     Damage (a cut-off file, a bad chunk, lost steps) gives :class:`RecordingLossWarning` naming it.
     """
     window = tuple(None if s is None else int(round(s * 1e9)) for s in (start_s, end_s))
-    want = None if topics is None else {(t if t.startswith("/") else "/" + t) if isinstance(t, str) else
-                                        "/" + "/".join(t) for t in topics}
+    want = None if topics is None else {"/" + "/".join(as_key(t)) for t in topics}
     for path in recording_files(paths):
         rep = report if report is not None else ScanReport(path)
         summary, rep.summary_error = check_summary(path)

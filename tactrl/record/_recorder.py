@@ -11,10 +11,6 @@ chaining (next[k] != root[k+1]). Each begin and end is a message on ``/tactrl/ep
 ``tactrl.episode`` metadata record). ``log_time = base_ns + round(t * 1e9)`` with ``t`` the time key (s):
 ``timeline="episodes"`` lays episodes end to end (``episode_gap_s`` apart), ``"absolute"`` uses
 ``base_ns = 0``. Without a time key, the wall clock.
-
-Writer: foxglove-sdk's MCAP writer (Rust; zstd on its own thread) on a ``foxglove.Context`` of the
-recorder's own, so several recorders never share channels; ``live=True`` serves the same Context over
-Foxglove's WebSocket protocol (``ws://host:port``).
 """
 
 from __future__ import annotations
@@ -42,8 +38,8 @@ from tensordict import TensorDictBase
 from ._errors import RecorderClosedError, RecordingError, ShapeMismatchError
 from ._provenance import git_revision, mjcf_files, tactrl_version
 from ._schema import (
-    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, Episode, TensorView, channel_metadata,
-    key_topic, tensor_head, to_wire, wire_schema,
+    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, Episode, TensorView, as_key,
+    channel_metadata, tensor_head, to_wire, wire_schema,
 )
 
 log = logging.getLogger(__name__)
@@ -51,11 +47,6 @@ Key = tuple[str, ...]
 TRAJ_KEY: Key = ("collector", "traj_ids")  # same as tactrl.data.TRAJ_KEY (record sits below data)
 _MEDIA = {".xml": "application/xml", ".json": "application/json", ".yaml": "application/yaml", ".txt": "text/plain"}
 _COMPRESSION = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}
-
-
-def as_key(key: str | Iterable[str]) -> Key:
-    """``"tactile/markers"`` or ``("tactile","markers")`` -> ``("tactile","markers")``."""
-    return tuple(p for p in key.split("/") if p) if isinstance(key, str) else tuple(key)
 
 
 @dataclass(frozen=True)
@@ -121,7 +112,8 @@ class _Stream:
 
 
 class _Sink:
-    """The MCAP writer (foxglove-sdk) and the optional WebSocket server, on one Context of their own."""
+    """foxglove-sdk's MCAP writer (Rust; zstd on its own thread) and the optional WebSocket server (``live``), on
+    a ``foxglove.Context`` of this recorder's own, so several recorders never share channels."""
 
     def __init__(self, path: Path, chunk_size: int, compression: str, crc: bool, chunked: bool,
                  live: tuple[str, int] | None) -> None:
@@ -270,7 +262,7 @@ class Recorder:
         self._channels: dict[tuple[str, Key], _Channel] = {}
         self._streams: dict[int, _Stream] = {}
         self._warned: set[Key] = set()
-        self._closed, self._guarded, self._live_host = False, handle_signals, live_host
+        self._closed, self._live_host = False, live_host
         self._lock = threading.Lock()     # held for the whole of write / end_episode / flush / close
         self._owner: int | None = None    # thread id of the holder
         self._pending_close: str | None = None  # a close asked for by a signal
@@ -346,9 +338,8 @@ class Recorder:
             self._lock.release()
             if self._pending_close is not None and not self._closed:
                 self.close(self._pending_close)
-            if self._closed and self._guarded:
-                self._guarded = False
-                _unregister(self)
+            if self._closed:
+                _unregister(self)  # idempotent; restores the handlers once no recorder is open
             pending, self._pending_signal = self._pending_signal, None
             if pending is not None and self._closed:
                 _pass_on(*pending)
@@ -361,7 +352,8 @@ class Recorder:
                 raise ShapeMismatchError(f"key {key}: written {list(shape)} {t.dtype}, the channel was registered "
                                          f"as {list(ch.shape)} {ch.dtype}", path=self.path, channel=ch.topic)
             return ch
-        (schema, wire), topic, mr = wire_schema(t.dtype), key_topic(key, role), self.multirate.get(key)
+        (schema, wire), mr = wire_schema(t.dtype), self.multirate.get(key)
+        topic = ("/next/" if role == "next" else "/") + "/".join(key)
         step_bytes = int(np.prod(shape, dtype=np.int64)) * wire.itemsize
         axis, n, msg_shape, offsets, extra = None, 1, shape, (0,), {}
         if mr is not None:
@@ -574,11 +566,8 @@ class Recorder:
         self._sink.flush()
         self._flushed_at = time.monotonic()
         if self.fsync:
-            fd = os.open(self.path, os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
+            with open(self.path, "rb") as f:
+                os.fsync(f.fileno())
         self.stats.messages_durable = self.stats.messages
 
     def end_episode(self, row: int | None = None) -> None:

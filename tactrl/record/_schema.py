@@ -20,6 +20,7 @@ field against < 1 µs), and at 100k messages/s that would be most of the recorde
 from __future__ import annotations
 
 import json
+from collections.abc import Iterable
 
 import numpy as np
 import torch
@@ -133,8 +134,9 @@ def from_wire(arr: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
     return t if t.dtype == dtype else t.to(dtype)
 
 
-def key_topic(key: tuple[str, ...], role: str) -> str:
-    return ("/next/" if role == "next" else "/") + "/".join(key)
+def as_key(key: str | Iterable[str]) -> tuple[str, ...]:
+    """``"tactile/markers"``, ``"/tactile/markers"`` or ``("tactile","markers")`` -> ``("tactile","markers")``."""
+    return tuple(p for p in key.split("/") if p) if isinstance(key, str) else tuple(key)
 
 
 def channel_metadata(key: tuple[str, ...], role: str, dtype: torch.dtype, shape: tuple[int, ...],
