@@ -107,16 +107,13 @@ def torch_dtype(name: str) -> torch.dtype:
 
 
 def to_wire(t: torch.Tensor) -> np.ndarray:
-    """A contiguous little-endian numpy array in the wire dtype of ``t`` (same shape)."""
+    """A contiguous little-endian numpy array in the wire dtype of ``t`` (same shape). Narrow types widen
+    through numpy (its half -> float keeps NaN payloads; torch's may not)."""
     t, wire = t.detach().cpu().contiguous(), wire_schema(t.dtype)[1]
-    if t.dtype == torch.float16:  # numpy's half -> float keeps NaN payloads (torch's may not)
-        return t.numpy().astype("<f4")
     if t.dtype == torch.bfloat16:  # bfloat16 is the top half of a float32: shift the bits
         return (t.view(torch.int16).numpy().astype(np.int32) << 16).view("<f4")
     if t.dtype == torch.bool:
         return t.numpy().view(np.uint8)
-    if t.dtype in (torch.int8, torch.int16, torch.uint16):
-        t = t.to(torch.int64)
     return np.ascontiguousarray(t.numpy().astype(wire, copy=False))
 
 
@@ -124,14 +121,9 @@ def from_wire(arr: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
     """Inverse of :func:`to_wire` (bit-exact)."""
     if dtype == torch.bool:
         return torch.from_numpy(arr != 0)
-    if dtype == torch.float16:
-        return torch.from_numpy(arr.astype(np.float16))
     if dtype == torch.bfloat16:
         return torch.from_numpy((np.ascontiguousarray(arr).view(np.int32) >> 16).astype(np.int16)).view(torch.bfloat16)
-    if dtype == torch.uint16:
-        return torch.from_numpy(arr.astype(np.int64)).to(torch.uint16)
-    t = torch.from_numpy(arr)
-    return t if t.dtype == dtype else t.to(dtype)
+    return torch.from_numpy(arr.astype(str(dtype).removeprefix("torch."), copy=False))  # numpy names torch's dtypes
 
 
 def as_key(key: str | Iterable[str]) -> tuple[str, ...]:
