@@ -227,6 +227,8 @@ class Recorder:
         handle_signals: on SIGINT/SIGTERM close the file with its summary (at once, or when a ``write`` in
             progress finishes), then let the signal act as before. ``False``: no handler.
         fsync: fsync the file at every episode end and on close (power-loss safety).
+        overwrite: replace a file already at ``path``; ``False`` (default): an existing file raises
+            :class:`FileExistsError` naming it, and is left as it was.
         flush_s: close the open chunk after a ``write`` when this much wall time passed since the last flush,
             so a SIGKILL loses at most the writes of the last ``flush_s`` seconds (plus the one in flight);
             a 5 Hz robot loop then loses no finished step (``tools/bench/recorder_kill.py``). ``None``: chunks
@@ -247,11 +249,15 @@ class Recorder:
                  attachments: Iterable[str | Path | tuple[str, bytes, str]] = (),
                  metadata: Mapping[str, Mapping[str, str]] | None = None, handle_signals: bool = True,
                  fsync: bool = False, episode_gap_s: float = 1.0, live: bool = False,
-                 live_host: str = "127.0.0.1", live_port: int = 8765, flush_s: float | None = 0.2) -> None:
+                 live_host: str = "127.0.0.1", live_port: int = 8765, flush_s: float | None = 0.2,
+                 overwrite: bool = False) -> None:
         if compression not in _COMPRESSION or timeline not in ("episodes", "absolute") or not chunk_size >= 1:
             raise ValueError("Recorder: compression must be zstd, lz4 or none, timeline 'episodes' or 'absolute', "
                              f"chunk_size >= 1 byte; got {compression!r}, {timeline!r}, {chunk_size!r}")
         self.path = Path(path)
+        if self.path.exists() and not overwrite:  # never replace a file tactrl did not write (or was not told to)
+            raise FileExistsError(f"{self.path}: exists; the Recorder writes a new file only "
+                                  "(choose another path, or pass overwrite=True to replace it)")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.time_key = None if time_key is None else as_key(time_key)
         self.timeline, self.fsync, self.flush_s, self._flushed_at = timeline, fsync, flush_s, time.monotonic()

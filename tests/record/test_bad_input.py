@@ -193,3 +193,20 @@ def test_when_time_key_is_missing_expect_wall_clock_log_times(tmp_path):
     assert all(t0 <= t <= time.time_ns() for t in times)
     (e,) = list(iter_episodes(tmp_path / "r.mcap"))
     assert_bit_exact(e.td, data[0])
+
+
+@pytest.mark.parametrize("content", [b"my thesis notes\n", b""])
+def test_when_the_recording_path_holds_a_foreign_file_expect_refusal_and_file_kept(tmp_path, content):
+    path = tmp_path / "notes.mcap"
+    path.write_bytes(content)
+    with pytest.raises(FileExistsError, match=rf"{path}: exists"):
+        Recorder(path)
+    assert path.read_bytes() == content
+
+
+def test_when_overwrite_is_asked_for_expect_the_file_replaced_by_a_readable_recording(tmp_path):
+    path = tmp_path / "old.mcap"
+    path.write_bytes(b"stale")
+    with Recorder(path, overwrite=True) as rec:
+        rec.write(make_episodes(1, 3, seed=0)[0])
+    assert len(list(iter_episodes(path))) == 1

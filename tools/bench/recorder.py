@@ -109,7 +109,7 @@ def clock() -> np.ndarray:
 
 def time_recorder(cls, td: TensorDict, path: Path, multirate: dict | None) -> tuple[np.ndarray, int, int]:
     t0 = clock()
-    with cls(path, multirate=multirate, handle_signals=False) as rec:
+    with cls(path, multirate=multirate, handle_signals=False, overwrite=True) as rec:
         rec.write(td)
     return clock() - t0, rec.stats.payload_bytes, rec.stats.messages
 
