@@ -169,7 +169,7 @@ class RSSMConfig:
     batch_size: int = 32  # 50-step sequences per batch (not given in the text)
     val_every: int = 2  # §3.4.3-3.4.4: validation every 2 epochs
     grad_clip: float | None = 100.0  # max gradient norm (Dreamer's value)
-    batches_per_epoch: int | None = None  # None: one pass over the training windows' count
+    batches_per_epoch: int | None = None  # None: one pass over the non-overlapping 50-step sequences (§3.4.2)
 
 
 @dataclass

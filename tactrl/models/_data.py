@@ -311,20 +311,28 @@ def action_scale(data: EpisodeFrames) -> torch.Tensor:
 
 
 def check_finite_frames(td: TensorDictBase, what: str = "batch") -> None:
-    """Raise :class:`ModelError` naming the sequence (flat batch index) and step of the first non-finite
-    ``observation`` or ``action`` in ``td`` (leaves ``[..., T, D]``)."""
+    """Raise :class:`ModelError` naming the episode and step of the first non-finite ``observation`` or
+    ``action`` in ``td`` (leaves ``[..., T, D]``). Frames cut from :class:`EpisodeFrames` carry their source
+    episode id and step (``("frame","episode")``, ``("frame","step")``) and are named by those; other
+    batches by the flat sequence index and the time index."""
     for key in ("observation", "action"):
         v = td.get(key)
         bad = ~torch.isfinite(v).all(-1)  # [..., T]
         if bad.any():
             idx = torch.nonzero(bad)[0].tolist()
-            seq = None
-            if len(idx) > 1:
-                seq = 0
-                for size, i in zip(bad.shape[:-1], idx[:-1]):
-                    seq = seq * size + i
-            raise ModelError(f"non-finite {key} in the {what} ({int(bad.sum())} frame(s) affected)", key=key,
-                             episode=seq, step=idx[-1])
+            where = ""
+            if SOURCE_KEY in td.keys(include_nested=True) and STEP_KEY in td.keys(include_nested=True):
+                seq, step = int(td.get(SOURCE_KEY)[tuple(idx)]), int(td.get(STEP_KEY)[tuple(idx)])
+                where = f"; batch index {tuple(idx)}"
+            else:
+                seq = None
+                if len(idx) > 1:
+                    seq = 0
+                    for size, i in zip(bad.shape[:-1], idx[:-1]):
+                        seq = seq * size + i
+                step = idx[-1]
+            raise ModelError(f"non-finite {key} in the {what} ({int(bad.sum())} frame(s) affected{where})", key=key,
+                             episode=seq, step=step)
 
 
 def _tuple(k) -> tuple:

@@ -85,7 +85,8 @@ def fit_world_model(model: WorldModelBase, train: EpisodeFrames, val: EpisodeFra
                     resume: bool = False, on_epoch_end: Callable[[int, dict], None] | None = None) -> StageResult:
     """Train ``model`` (in place; it ends holding the best validation epoch's weights and the latent
     normalisation). ``batch_size``: windows (RSSM) or transition pairs (static) per batch; an epoch is one
-    pass's worth of them (``batches_per_epoch`` caps it). ``obs_std_init``: start of a learned observation std,
+    pass's worth of the non-overlapping ``window``-frame sequences (RSSM, §3.4.2) or of the transition pairs
+    (static); ``batches_per_epoch`` overrides it. ``obs_std_init``: start of a learned observation std,
     ``"noise"`` (the estimated sensor noise, :meth:`WorldModelBase.init_obs_std`) or a std in standardised
     units. Returns the stage's history."""
     for data, name in ((train, "training"), (val, "validation")):
@@ -105,7 +106,11 @@ def fit_world_model(model: WorldModelBase, train: EpisodeFrames, val: EpisodeFra
     val_starts = select_windows(val, window, val_sequences, seed=0)
     if isinstance(model, RSSMWorldModel):
         buffer = aug.sequence_buffer(window, batch_size)
-        n_batches = batches_per_epoch or max(1, math.ceil(aug.window_starts(window).numel() / batch_size))
+        # §3.4.2: "each rollout divided into 50-step sequences" -- an epoch is one pass's worth of those
+        # non-overlapping sequences; the SliceSampler draws each window at a random offset (every start is
+        # used over the epochs, as a shift augmentation)
+        n_batches = batches_per_epoch or max(1, math.ceil(aug.window_starts(window, stride=window).numel()
+                                                          / batch_size))
 
         def batches(epoch: int):
             for _ in range(n_batches):

@@ -98,7 +98,9 @@ class RSSMWorldModel(WorldModelBase):
     # ---- training -----------------------------------------------------------------------------------------
     def elbo_terms(self, td: TensorDictBase) -> dict[str, torch.Tensor]:
         """Per-step ELBO terms of eq. 3.29 on windows ``td`` ``[B, T]`` (frames convention), sampled through
-        :class:`RSSMRollout`: ``recon`` (I, NLL), ``kl`` (II), ``loss = recon + kl_weight * max(kl, free_nats)``."""
+        :class:`RSSMRollout`: ``recon`` (I, NLL), ``kl`` (II), ``loss = recon + kl_weight * max(kl, free_nats)``.
+        A non-finite observation or action raises :class:`ModelError` naming its episode and step."""
+        self.check_inputs(td, "training batch")
         obs = self.standardize(td.get("observation"))
         act = td.get("action") / self.action_scale
         b, t = td.shape

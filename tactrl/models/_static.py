@@ -136,7 +136,9 @@ class StaticVAESVGP(WorldModelBase):
     # ---- training -----------------------------------------------------------------------------------------
     def elbo_terms(self, pairs: TensorDictBase, num_data: int) -> dict[str, torch.Tensor]:
         """Eq. 3.24 losses on transitions ``pairs`` ``[B, 2]`` (frames k, k+1), ``num_data`` the size of the
-        training set (for the GP's KL per datum). See the module docstring."""
+        training set (for the GP's KL per datum). See the module docstring. A non-finite observation or action
+        raises :class:`ModelError` naming its episode and step."""
+        self.check_inputs(pairs, "training batch")
         obs = pairs.get("observation")
         o_t, o_n = obs[:, 0], obs[:, 1]
         u_t = pairs.get("action")[:, 1]  # frame k+1's action is u_k

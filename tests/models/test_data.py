@@ -124,3 +124,26 @@ def test_executed_action_is_read_from_the_step_that_executed_it():
     rows.set(("safety", "applied_action"), torch.zeros_like(applied))  # the step before's
     fr = EpisodeFrames.from_transitions(rows, action_key="safety/applied_action")
     assert torch.equal(fr.frames["action"][1:], applied)
+
+
+@pytest.mark.parametrize("make", ["rssm", "static"])
+def test_when_a_training_batch_holds_a_nan_expect_error_naming_its_source_episode_and_step(make):
+    """Windows cut from EpisodeFrames carry their source episode id and step; a non-finite value in a batch
+    given to ``elbo_terms`` is named by those, not by its position in the batch."""
+    from tactrl.models import RSSMWorldModel, StaticVAESVGP
+
+    fr = EpisodeFrames.from_transitions(synthetic_transitions(3, 12, obs_dim=20, seed=0))
+    starts = fr.window_starts(5)
+    win = fr.windows(starts[[0, 20]], 5)  # the second window lies in the second episode
+    ep, step = int(win.get(("frame", "episode"))[1, 3]), int(win.get(("frame", "step"))[1, 3])
+    win.get("observation")[1, 3, 7] = float("nan")
+    if make == "rssm":
+        model = RSSMWorldModel(obs_dim=20, encoder_cells=(8,), decoder_cells=(8,), hidden_dim=8)
+        call = lambda: model.elbo_terms(win)  # noqa: E731
+    else:
+        model = StaticVAESVGP(obs_dim=20, encoder_cells=(8,), decoder_cells=(8,), num_inducing=4)
+        call = lambda: model.elbo_terms(win[:, 2:4], num_data=10)  # noqa: E731 - frames 2, 3: the NaN at k+1
+    with pytest.raises(ModelError) as err:
+        call()
+    assert err.value.key == "observation" and (err.value.episode, err.value.step) == (ep, step)
+    assert f"episode {ep}" in str(err.value) and f"step {step}" in str(err.value)

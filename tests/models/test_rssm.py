@@ -121,3 +121,18 @@ def test_full_size_rssm_beats_hold_by_a_wide_margin():
                           progress=False)
     _, summ, _ = evaluate_open_loop(m, gp, val, windows=(10, 20), sequences=300)
     assert summ["20"]["median"] < 0.5 * summ["20"]["hold_median"], summ
+
+
+def test_an_rssm_epoch_is_one_pass_over_the_non_overlapping_sequences():
+    """§3.4.2 divides each rollout into 50-step sequences: with ``batches_per_epoch`` unset an epoch holds
+    ceil(sequences / batch) batches, sequences = (augmented episodes) x floor(frames / window)."""
+    train, val = EpisodeFrames.from_transitions(synthetic_transitions(5, 44, obs_dim=20, seed=2)).split(0.2, 0)
+    m = RSSMWorldModel(obs_dim=20, encoder_cells=(8,), decoder_cells=(8,), hidden_dim=8)
+    calls = []
+    original = m.elbo_terms
+    m.elbo_terms = lambda td: calls.append(td.shape) or original(td)  # noqa: E731
+    fit_world_model(m, train, val, window=10, epochs=1, lr=1e-3, batch_size=4, val_sequences=5, progress=False,
+                    noise_std=torch.full((20,), 0.01))
+    sequences = 3 * train.num_episodes * (45 // 10)  # originals + reversed + noisy; 45 frames per episode
+    train_calls = [s for s in calls if s == torch.Size([4, 10])]
+    assert len(train_calls) == -(-sequences // 4)

@@ -153,10 +153,11 @@ def main() -> None:
              threads=th, batch=args.gp_batch, inducing=100)
     torch.set_num_threads(1)
     latencies(args.calls)
-    # paper scale (§3.4.2): windows at every step of each training rollout, 3x augmentation
+    # paper scale (§3.4.2): each training rollout divided into 50-step sequences (an RSSM epoch is one pass
+    # over them, as fit_world_model counts it), 3x augmentation
     train_eps = round(PAPER["rollouts"] * PAPER["train_fraction"])
     frames_per_ep = PAPER["steps"] + 1
-    windows = train_eps * (frames_per_ep - WINDOW + 1) * PAPER["augment"]
+    windows = train_eps * (frames_per_ep // WINDOW) * PAPER["augment"]
     pairs = train_eps * PAPER["steps"] * PAPER["augment"]
     transitions = train_eps * (frames_per_ep // WINDOW) * (WINDOW - 1) * PAPER["augment"]
     for th, (r, s, g) in rates.items():
