@@ -124,6 +124,14 @@ def test_when_the_buffer_is_shorter_than_a_window_expect_error_naming_window_and
         train_world_model_run(cfg, tmp_path / "run")
 
 
+def test_when_the_observation_size_differs_from_the_model_expect_failure_at_start_naming_both_sizes(tmp_path,
+                                                                                                    cable_run):
+    cfg = _cfg("train_world_model", [f"data.buffer={cable_run / 'buffer'}", *TINY, "world_model.obs_dim=200"])
+    with pytest.raises(ModelError, match=r"observations of size 260.*obs_dim=200"):
+        train_world_model_run(cfg, tmp_path / "run")
+    assert not (tmp_path / "run" / "checkpoints" / "world_model_train.pt").exists()  # nothing trained
+
+
 def test_when_a_key_is_misspelt_expect_failure_at_start_naming_it():
     with pytest.raises(Exception, match="epocs"):
         _cfg("train_world_model", ["world_model.epocs=3"])
