@@ -91,6 +91,12 @@ def check_latent_gp_config(gp: dict) -> None:
              f"must be >= 1 or null, got {gp.get('batches_per_epoch')}")
 
 
+def check_seed(value: Any, key: str) -> None:
+    """A seed: an integer >= 0 (torch's and numpy's generators take no negative seed)."""
+    _require(isinstance(value, int) and not isinstance(value, bool) and value >= 0, key,
+             f"must be an integer seed >= 0, got {value!r}")
+
+
 def check_data_config(data: dict, eval_cfg: dict) -> None:
     _require((data.get("buffer") is None) != (data.get("recordings") is None), "data.buffer",
              "give exactly one of data.buffer=<collect run>/buffer or data.recordings=<collect run>/recordings")
@@ -101,6 +107,8 @@ def check_data_config(data: dict, eval_cfg: dict) -> None:
              f"must be >= 2 (a train/validation split by episode) or null, got {data.get('max_episodes')}")
     std = data["augment"].get("noise_std_mm")
     _require(std is None or float(std) >= 0, "data.augment.noise_std_mm", f"must be >= 0 or null, got {std}")
+    check_seed(data["split_seed"], "data.split_seed")
+    check_seed(eval_cfg["seed"], "eval.seed")
     ws = list(eval_cfg["windows"])
     _require(len(ws) >= 1 and all(int(w) >= 2 for w in ws), "eval.windows", f"must be window lengths >= 2, got {ws}")
     _require(int(eval_cfg["sequences"]) >= 1, "eval.sequences", f"must be >= 1, got {eval_cfg['sequences']}")
@@ -166,6 +174,7 @@ def train_world_model_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any
     start = time.perf_counter()
     c = OmegaConf.to_container(cfg, resolve=True)
     wm, gp_cfg, data, ev = c["world_model"], c["latent_gp"], c["data"], c["eval"]
+    check_seed(c["seed"], "seed")
     check_world_model_config(wm)
     check_latent_gp_config(gp_cfg)
     check_data_config(data, ev)
@@ -240,6 +249,7 @@ def train_latent_gp_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     start = time.perf_counter()
     c = OmegaConf.to_container(cfg, resolve=True)
     gp_cfg, ev = c["latent_gp"], c["eval"]
+    check_seed(c["seed"], "seed")
     check_latent_gp_config(gp_cfg)
     _set_threads(c.get("threads"))
     wm_run = Path(c["checkpoint"])

@@ -104,7 +104,7 @@ def test_static_model_trains_from_recordings_and_resumes(tmp_path, cable_run):
 @pytest.mark.parametrize("override,key", [
     ("world_model.lr=-1", "world_model.lr"), ("data.val_fraction=1.5", "data.val_fraction"),
     ("latent_gp.num_inducing=0", "latent_gp.num_inducing"), ("world_model.latent_norm=cubic", "world_model.latent_norm"),
-    ("eval.windows=[1]", "eval.windows"),
+    ("eval.windows=[1]", "eval.windows"), ("seed=-1", "seed"), ("data.split_seed=-3", "data.split_seed"),
 ])
 def test_when_a_config_value_is_out_of_range_expect_error_naming_the_key(tmp_path, cable_run, override, key):
     cfg = _cfg("train_world_model", [f"data.buffer={cable_run / 'buffer'}", *TINY, override])
