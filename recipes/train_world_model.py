@@ -7,11 +7,14 @@
 
 from __future__ import annotations
 
+import sys
+
 import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from tactrl.config import register_configs
+from tactrl.models import ModelError
 from tactrl.data import train_world_model_run
 
 register_configs()
@@ -19,7 +22,11 @@ register_configs()
 
 @hydra.main(config_path="../conf", config_name="train_world_model", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
-    return train_world_model_run(cfg, HydraConfig.get().runtime.output_dir)
+    try:
+        return train_world_model_run(cfg, HydraConfig.get().runtime.output_dir)
+    except (ModelError, FileExistsError) as err:  # bad config or data: one line naming the key, no traceback
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
 
 
 if __name__ == "__main__":

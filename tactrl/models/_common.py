@@ -5,13 +5,28 @@ from __future__ import annotations
 import math
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase
 from torch import nn
 
 from ._data import check_finite_frames
 from ._errors import ModelError
 
 LATENT_NORMS = ("isotropic", "per_dim")
+
+
+def as_filter_frames(td: TensorDictBase) -> TensorDictBase:
+    """``td`` in the frames convention the filters take (``action[t]``: the action applied *before*
+    ``observation[t]``). A TorchRL transitions TensorDict -- what ``env.rollout()`` or a Collector gives; it has
+    ``("next","observation")`` and its root ``action[t]`` is applied *after* ``observation[t]`` -- is converted:
+    the same root observations ``[..., T, 260]``, with ``action`` shifted one step later (``action[t-1]``,
+    zero before the first, i.e. the sequence is taken to start at an episode's reset). Anything else is
+    returned as it is."""
+    if ("next", "observation") not in td.keys(include_nested=True) or "action" not in td.keys():
+        return td
+    act = td.get("action")
+    prev = torch.zeros_like(act)
+    prev[..., 1:, :] = act[..., :-1, :]
+    return TensorDict({"observation": td.get("observation"), "action": prev}, batch_size=td.batch_size)
 
 
 class WorldModelBase(nn.Module):

@@ -37,7 +37,7 @@ from torchrl.data import Unbounded
 from torchrl.modules import MLP
 from torchrl.modules.models.model_based import RSSMPosterior, RSSMPrior, RSSMRollout
 
-from ._common import WorldModelBase
+from ._common import WorldModelBase, as_filter_frames
 from ._errors import ModelError
 
 
@@ -157,8 +157,12 @@ class RSSMWorldModel(WorldModelBase):
     @torch.no_grad()
     def filter(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """Latent means ``[..., T, n_x]`` and covariances ``[..., T, n_x, n_x]`` (normalised units) of
-        ``td``'s ``observation`` ``[..., T, 260]`` given ``action`` ``[..., T, 2]`` (frames convention),
-        starting from a zero belief at ``T = 0``."""
+        ``td``'s ``observation`` ``[..., T, 260]`` given ``action`` ``[..., T, 2]``, starting from a zero belief
+        at ``T = 0``. ``action[t]`` is the action applied *before* ``observation[t]`` (zero at an episode's
+        first frame); a TorchRL rollout/Collector TensorDict (with ``("next","observation")``, root ``action[t]``
+        applied *after* ``observation[t]``) is recognised and shifted to that convention
+        (:func:`~tactrl.models._common.as_filter_frames`), so ``model.filter(env.rollout(T, policy))`` works."""
+        td = as_filter_frames(td)
         self.check_inputs(td, "filter input")
         mean, std, _ = self.filter_embedded(self.embed(td.get("observation")), td.get("action"))
         return self.normalize(mean), torch.diag_embed((std / self.latent_scale).pow(2))

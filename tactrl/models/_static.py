@@ -37,7 +37,7 @@ from tensordict import TensorDict, TensorDictBase
 from torch import nn
 from torchrl.modules import MLP
 
-from ._common import WorldModelBase
+from ._common import WorldModelBase, as_filter_frames
 from ._errors import ModelError
 from ._svgp import LatentSVGP
 
@@ -163,7 +163,9 @@ class StaticVAESVGP(WorldModelBase):
     @torch.no_grad()
     def filter(self, td: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor]:
         """Normalised latent means ``[..., T, n_x]`` and covariances ``[..., T, n_x, n_x]`` of each frame's
-        observation on its own (the static model ignores history and actions)."""
+        observation on its own (the static model ignores history and actions; a TorchRL rollout TensorDict is
+        read as :meth:`RSSMWorldModel.filter` reads it)."""
+        td = as_filter_frames(td)
         self.check_inputs(td, "filter input")
         mu, sd = self.encode(td.get("observation"))
         return self.normalize(mu), torch.diag_embed((sd / self.latent_scale).pow(2))

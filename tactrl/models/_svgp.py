@@ -242,9 +242,15 @@ class LatentSVGP(nn.Module):
     # ---- changes of units ---------------------------------------------------------------------------------
     @torch.no_grad()
     def reparameterized(self, latent_shift: torch.Tensor, latent_scale: torch.Tensor) -> LatentSVGP:
-        """The same dynamics in latent units z = (x - latent_shift) / latent_scale (``[n_x]`` each): an exact
-        change of units, returned as a new LatentSVGP (the whitened q(u) is unchanged; each task's
-        constant mean, outputscale and noise are rescaled, and the input map absorbs the x part)."""
+        """The same dynamics in latent units z = (x - latent_shift) / latent_scale (``[n_x]`` each), returned as
+        a new LatentSVGP (the whitened q(u) is unchanged; each task's constant mean, outputscale and noise are
+        rescaled, and the input map absorbs the x part).
+
+        Exact in exact arithmetic except for two fixed terms that do not scale with the units: gpytorch's
+        jitter (1e-6 in float64) added to K_ZZ and to the predictive variance, which after dividing the
+        outputscale by s^2 weighs s^2 times more, and the noise floor ``noise_floor`` the rescaled noise is
+        clamped to. Measured on a trained static model (reviewer): 7e-5 in the mean (latent units) and 5e-5
+        relative in the variance -- negligible for control, not a 1e-9 identity."""
         c = torch.as_tensor(latent_shift, dtype=torch.float64).reshape(self.n_x)
         s = torch.as_tensor(latent_scale, dtype=torch.float64).reshape(self.n_x)
         out = LatentSVGP(**self.config())

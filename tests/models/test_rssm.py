@@ -136,3 +136,22 @@ def test_an_rssm_epoch_is_one_pass_over_the_non_overlapping_sequences():
     sequences = 3 * train.num_episodes * (45 // 10)  # originals + reversed + noisy; 45 frames per episode
     train_calls = [s for s in calls if s == torch.Size([4, 10])]
     assert len(train_calls) == -(-sequences // 4)
+
+
+@pytest.mark.parametrize("kind", ["rssm", "static"])
+def test_a_torchrl_rollout_tensordict_is_filtered_in_the_frames_convention(kind):
+    """env.rollout()/Collector TensorDicts hold ("next","observation") and a root action applied *after* each
+    observation; filter() shifts them to "the action applied before", so it equals filtering the frames."""
+    from tactrl.models import StaticVAESVGP
+
+    rows = synthetic_transitions(1, 12, obs_dim=260, seed=4)  # one episode of 12 transitions
+    frames = EpisodeFrames.from_transitions(rows).frames[:12]  # o_0..o_11 with [0, u_0..u_10]
+    torch.manual_seed(0)
+    m = _model() if kind == "rssm" else StaticVAESVGP(encoder_cells=(16,), decoder_cells=(16,),
+                                                     num_inducing=4).eval()
+    mean_rollout, cov_rollout = m.filter(rows)
+    mean_frames, cov_frames = m.filter(frames)
+    assert torch.equal(mean_rollout, mean_frames) and torch.equal(cov_rollout, cov_frames)
+    if kind == "rssm":  # the unshifted root actions give other latents: the conversion matters
+        plain = TensorDict({"observation": rows["observation"], "action": rows["action"]}, batch_size=[12])
+        assert not torch.allclose(m.filter(plain)[0], mean_frames)

@@ -137,3 +137,11 @@ def test_when_a_key_is_misspelt_expect_failure_at_start_naming_it():
         _cfg("train_world_model", ["world_model.epocs=3"])
     with pytest.raises(Exception, match="num_inducing"):  # a static-only key on the RSSM
         _cfg("train_world_model", ["model=rssm", "world_model.num_inducing=3"])
+
+
+def test_when_the_data_path_does_not_exist_expect_one_line_naming_the_key(recipe, tmp_path):
+    proc = recipe("train_world_model", "data.buffer=/nonexistent/buffer", f"hydra.run.dir={tmp_path / 'run'}")
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: data.buffer") and "/nonexistent/buffer does not exist" in last
