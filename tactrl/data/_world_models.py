@@ -161,11 +161,28 @@ def _set_threads(threads: int | None) -> None:
         torch.set_num_threads(int(threads))
 
 
+_OWN_ENTRIES = {".hydra", "checkpoints", "metrics", "plots", "summary.json", ERRORS_FILE}  # what a model run writes
+
+
 def _guard_fresh(run: RunDir, files: list[str], resume: bool) -> None:
-    existing = [f for f in files if (run.checkpoints / f).is_file()]
-    if existing and not resume:
-        raise FileExistsError(f"{run.checkpoints} already holds {existing}: pass resume=true to continue this run, "
-                              "or run in a new folder")
+    """Refuse a run folder this job would overwrite files in that it did not write (nothing is written yet):
+    apart from Hydra's ``.hydra/`` and ``*.log``, it must be empty -- or, with ``resume=true``, hold only what
+    a world-model run writes, with one of its training checkpoints ``files``. ``FileExistsError`` naming it."""
+    root = run.root
+    entries = sorted(p.name for p in root.iterdir() if p.name != ".hydra" and p.suffix != ".log")
+    if not entries:
+        return
+    ours = any((run.root / "checkpoints" / f).is_file() for f in files)
+    foreign = [e for e in entries if e not in _OWN_ENTRIES]
+    if ours and not foreign:
+        if not resume:
+            existing = [f for f in files if (root / "checkpoints" / f).is_file()]
+            raise FileExistsError(f"{root / 'checkpoints'} already holds {existing}: pass resume=true to continue "
+                                  "this run, or run in a new folder")
+        return
+    raise FileExistsError(f"{root} is not empty and not a world-model run folder to resume (it holds "
+                          f"{(foreign or entries)[:6]}): refusing to write into it (tactrl overwrites no file it "
+                          "did not write); choose a new hydra.run.dir")
 
 
 # ---- train_world_model --------------------------------------------------------------------------------------------
@@ -398,6 +415,14 @@ def compare_world_model_runs(runs: list[Path], out_dir: str | Path) -> dict[str,
     from ..viz import plot_training_curves, plot_open_loop_boxes
 
     out = RunDir(out_dir)
+    if (out.root / "summary.json").is_file():
+        try:
+            prev = json.loads((out.root / "summary.json").read_text())
+        except (OSError, ValueError):
+            prev = None
+        if not (isinstance(prev, dict) and {"validation", "per_seed", "runs"} <= set(prev)):
+            raise FileExistsError(f"{out.root / 'summary.json'} was not written by compare_world_models: refusing "
+                                  "to replace it; choose a new hydra.sweep.dir")
     pooled: dict[str, dict[int, list]] = {}
     hold: dict[str, dict[int, list]] = {}
     per_seed: dict[str, dict[str, Any]] = {}

@@ -47,8 +47,23 @@ def _file(path: str | Path, name: str) -> Path:
     return p
 
 
+def _refuse_foreign(path: Path, fmt: str) -> None:
+    """tactrl overwrites no file it did not write: an existing ``path`` must be a tactrl file of format ``fmt``."""
+    if path.is_dir():
+        raise ModelError(f"{path} is a folder; give a file path", key=str(path))
+    if path.exists():
+        try:
+            old = torch.load(path, map_location="cpu", weights_only=False)
+        except Exception:  # noqa: BLE001 - anything unreadable is not ours
+            old = None
+        if not (isinstance(old, dict) and old.get("format") == fmt):
+            raise ModelError(f"{path} exists and is not a tactrl {fmt} file: refusing to overwrite it", key=str(path))
+
+
 def save_world_model(path: str | Path, model: WorldModelBase, **extra: Any) -> Path:
-    """Write ``model`` (kind, config, weights, state hash, ``extra``) atomically to ``path``."""
+    """Write ``model`` (kind, config, weights, state hash, ``extra``) atomically to ``path``; an existing file
+    there must be a tactrl world model (:class:`ModelError` otherwise, the file untouched)."""
+    _refuse_foreign(Path(path), WORLD_MODEL_FORMAT)
     return save_checkpoint(Path(path), {"format": WORLD_MODEL_FORMAT, "kind": model.kind, "config": model.config(),
                                         "state_dict": model.state_dict(), "state_hash": state_hash(model),
                                         "extra": extra})
@@ -73,7 +88,9 @@ def load_world_model(run_dir: str | Path) -> WorldModelBase:
 
 def save_latent_gp(path: str | Path, gp: LatentSVGP, world_model: WorldModelBase | None = None,
                    **extra: Any) -> Path:
-    """Write ``gp`` (config, float64 weights, and the hash of the ``world_model`` it belongs to) to ``path``."""
+    """Write ``gp`` (config, float64 weights, and the hash of the ``world_model`` it belongs to) to ``path``; an
+    existing file there must be a tactrl latent GP (:class:`ModelError` otherwise, the file untouched)."""
+    _refuse_foreign(Path(path), LATENT_GP_FORMAT)
     wm = None if world_model is None else {"kind": world_model.kind, "state_hash": state_hash(world_model),
                                            "config": world_model.config(),
                                            "run": getattr(world_model, "provenance", {}).get("run")}

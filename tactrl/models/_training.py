@@ -125,6 +125,15 @@ class TrainingStage:
             result = StageResult(list(ckpt["history"]), ckpt["best_epoch"], ckpt["best_value"], ckpt["best_state"],
                                  resumed_from=int(ckpt["epoch"]))
             start = int(ckpt["epoch"])
+        elif self.checkpoint is not None and self.checkpoint.exists():
+            # tactrl overwrites no file it did not write: only a training-stage checkpoint may be replaced
+            try:
+                old = torch.load(self.checkpoint, map_location="cpu", weights_only=False)
+            except Exception:  # noqa: BLE001 - anything unreadable is not ours
+                old = None
+            if not (isinstance(old, dict) and {"fingerprint", "epoch", "module"} <= set(old)):
+                raise ModelError(f"{self.checkpoint} exists and is not a tactrl training checkpoint: refusing to "
+                                 "overwrite it", key=f"{self.name}.checkpoint")
         params = [p for g in self.optimizer.param_groups for p in g["params"]]
         bar = tqdm(total=self.epochs * self.batches_per_epoch, initial=start * self.batches_per_epoch,
                    desc=self.name, unit="batch", disable=not self.progress, mininterval=2.0)

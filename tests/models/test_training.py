@@ -5,9 +5,9 @@ from __future__ import annotations
 import pytest
 import torch
 
-from tactrl.models import (CheckpointMismatchError, EpisodeFrames, RSSMWorldModel, StaticVAESVGP, fit_latent_gp,
-                           fit_world_model, load_latent_gp, load_world_model, save_latent_gp, save_world_model,
-                           synthetic_transitions)
+from tactrl.models import (CheckpointMismatchError, EpisodeFrames, ModelError, RSSMWorldModel, StaticVAESVGP,
+                           fit_latent_gp, fit_world_model, load_latent_gp, load_world_model, save_latent_gp,
+                           save_world_model, synthetic_transitions)
 
 
 class Interrupt(Exception):
@@ -111,3 +111,16 @@ def test_saved_models_reload_and_a_gp_checks_its_world_model(tmp_path, split):
     other = _rssm()
     with pytest.raises(CheckpointMismatchError, match="state hash"):
         load_latent_gp(tmp_path / "run", world_model=other)
+    # tactrl overwrites no file it did not write: a foreign file at the path is refused and left as it was
+    foreign = tmp_path / "paper.pdf"
+    foreign.write_bytes(b"%PDF-1.4 mine")
+    for save in (lambda: save_world_model(foreign, m), lambda: save_latent_gp(foreign, gp, m)):
+        with pytest.raises(ModelError, match="refusing to overwrite"):
+            save()
+    assert foreign.read_bytes() == b"%PDF-1.4 mine"
+    with pytest.raises(ModelError, match="refusing to overwrite"):  # a world model file is no latent GP file
+        save_latent_gp(tmp_path / "run" / "checkpoints" / "world_model.pt", gp, m)
+    save_world_model(tmp_path / "run" / "checkpoints" / "world_model.pt", m2)  # its own kind: replaced
+    with pytest.raises(ModelError, match="not a tactrl training checkpoint"):
+        fit_world_model(_rssm(), train, val, checkpoint=foreign, **{**KW, "epochs": 1})
+    assert foreign.read_bytes() == b"%PDF-1.4 mine"

@@ -145,3 +145,21 @@ def test_when_the_data_path_does_not_exist_expect_one_line_naming_the_key(recipe
     assert "Traceback" not in proc.stderr
     last = proc.stderr.strip().splitlines()[-1]
     assert last.startswith("error: data.buffer") and "/nonexistent/buffer does not exist" in last
+
+
+@pytest.mark.parametrize("content", ["own_summary", "collect_run"])
+def test_when_the_run_folder_is_not_a_model_run_expect_refusal_and_nothing_overwritten(tmp_path, cable_run, content):
+    folder = tmp_path / "f"
+    folder.mkdir()
+    if content == "own_summary":  # a user's folder with a summary.json of their own
+        (folder / "summary.json").write_text("mine")
+    else:  # a collect run folder (its buffer beside it)
+        (folder / "buffer").mkdir()
+        (folder / "summary.json").write_text("collect")
+    for resume in (False, True):
+        with pytest.raises(FileExistsError, match="not a world-model run folder"):
+            train_world_model_run(_cfg("train_world_model", [f"data.buffer={cable_run / 'buffer'}", *TINY,
+                                                             f"resume={str(resume).lower()}"]), folder)
+    assert (folder / "summary.json").read_text() in ("mine", "collect")
+    expected = ["summary.json"] if content == "own_summary" else ["buffer", "summary.json"]
+    assert sorted(p.name for p in folder.iterdir()) == expected
