@@ -91,6 +91,12 @@ def check_latent_gp_config(gp: dict) -> None:
              f"must be >= 1 or null, got {gp.get('batches_per_epoch')}")
 
 
+def check_seed(value: Any, key: str) -> None:
+    """A seed: an integer >= 0 (torch's and numpy's generators take no negative seed)."""
+    _require(isinstance(value, int) and not isinstance(value, bool) and value >= 0, key,
+             f"must be an integer seed >= 0, got {value!r}")
+
+
 def check_data_config(data: dict, eval_cfg: dict) -> None:
     _require((data.get("buffer") is None) != (data.get("recordings") is None), "data.buffer",
              "give exactly one of data.buffer=<collect run>/buffer or data.recordings=<collect run>/recordings")
@@ -101,6 +107,8 @@ def check_data_config(data: dict, eval_cfg: dict) -> None:
              f"must be >= 2 (a train/validation split by episode) or null, got {data.get('max_episodes')}")
     std = data["augment"].get("noise_std_mm")
     _require(std is None or float(std) >= 0, "data.augment.noise_std_mm", f"must be >= 0 or null, got {std}")
+    check_seed(data["split_seed"], "data.split_seed")
+    check_seed(eval_cfg["seed"], "eval.seed")
     ws = list(eval_cfg["windows"])
     _require(len(ws) >= 1 and all(int(w) >= 2 for w in ws), "eval.windows", f"must be window lengths >= 2, got {ws}")
     _require(int(eval_cfg["sequences"]) >= 1, "eval.sequences", f"must be >= 1, got {eval_cfg['sequences']}")
@@ -153,11 +161,28 @@ def _set_threads(threads: int | None) -> None:
         torch.set_num_threads(int(threads))
 
 
+_OWN_ENTRIES = {".hydra", "checkpoints", "metrics", "plots", "summary.json", ERRORS_FILE}  # what a model run writes
+
+
 def _guard_fresh(run: RunDir, files: list[str], resume: bool) -> None:
-    existing = [f for f in files if (run.checkpoints / f).is_file()]
-    if existing and not resume:
-        raise FileExistsError(f"{run.checkpoints} already holds {existing}: pass resume=true to continue this run, "
-                              "or run in a new folder")
+    """Refuse a run folder this job would overwrite files in that it did not write (nothing is written yet):
+    apart from Hydra's ``.hydra/`` and ``*.log``, it must be empty -- or, with ``resume=true``, hold only what
+    a world-model run writes, with one of its training checkpoints ``files``. ``FileExistsError`` naming it."""
+    root = run.root
+    entries = sorted(p.name for p in root.iterdir() if p.name != ".hydra" and p.suffix != ".log")
+    if not entries:
+        return
+    ours = any((run.root / "checkpoints" / f).is_file() for f in files)
+    foreign = [e for e in entries if e not in _OWN_ENTRIES]
+    if ours and not foreign:
+        if not resume:
+            existing = [f for f in files if (root / "checkpoints" / f).is_file()]
+            raise FileExistsError(f"{root / 'checkpoints'} already holds {existing}: pass resume=true to continue "
+                                  "this run, or run in a new folder")
+        return
+    raise FileExistsError(f"{root} is not empty and not a world-model run folder to resume (it holds "
+                          f"{(foreign or entries)[:6]}): refusing to write into it (tactrl overwrites no file it "
+                          "did not write); choose a new hydra.run.dir")
 
 
 # ---- train_world_model --------------------------------------------------------------------------------------------
@@ -166,6 +191,7 @@ def train_world_model_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any
     start = time.perf_counter()
     c = OmegaConf.to_container(cfg, resolve=True)
     wm, gp_cfg, data, ev = c["world_model"], c["latent_gp"], c["data"], c["eval"]
+    check_seed(c["seed"], "seed")
     check_world_model_config(wm)
     check_latent_gp_config(gp_cfg)
     check_data_config(data, ev)
@@ -240,6 +266,7 @@ def train_latent_gp_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     start = time.perf_counter()
     c = OmegaConf.to_container(cfg, resolve=True)
     gp_cfg, ev = c["latent_gp"], c["eval"]
+    check_seed(c["seed"], "seed")
     check_latent_gp_config(gp_cfg)
     _set_threads(c.get("threads"))
     wm_run = Path(c["checkpoint"])
@@ -388,6 +415,14 @@ def compare_world_model_runs(runs: list[Path], out_dir: str | Path) -> dict[str,
     from ..viz import plot_training_curves, plot_open_loop_boxes
 
     out = RunDir(out_dir)
+    if (out.root / "summary.json").is_file():
+        try:
+            prev = json.loads((out.root / "summary.json").read_text())
+        except (OSError, ValueError):
+            prev = None
+        if not (isinstance(prev, dict) and {"validation", "per_seed", "runs"} <= set(prev)):
+            raise FileExistsError(f"{out.root / 'summary.json'} was not written by compare_world_models: refusing "
+                                  "to replace it; choose a new hydra.sweep.dir")
     pooled: dict[str, dict[int, list]] = {}
     hold: dict[str, dict[int, list]] = {}
     per_seed: dict[str, dict[str, Any]] = {}

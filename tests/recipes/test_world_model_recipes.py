@@ -104,7 +104,7 @@ def test_static_model_trains_from_recordings_and_resumes(tmp_path, cable_run):
 @pytest.mark.parametrize("override,key", [
     ("world_model.lr=-1", "world_model.lr"), ("data.val_fraction=1.5", "data.val_fraction"),
     ("latent_gp.num_inducing=0", "latent_gp.num_inducing"), ("world_model.latent_norm=cubic", "world_model.latent_norm"),
-    ("eval.windows=[1]", "eval.windows"),
+    ("eval.windows=[1]", "eval.windows"), ("seed=-1", "seed"), ("data.split_seed=-3", "data.split_seed"),
 ])
 def test_when_a_config_value_is_out_of_range_expect_error_naming_the_key(tmp_path, cable_run, override, key):
     cfg = _cfg("train_world_model", [f"data.buffer={cable_run / 'buffer'}", *TINY, override])
@@ -124,8 +124,42 @@ def test_when_the_buffer_is_shorter_than_a_window_expect_error_naming_window_and
         train_world_model_run(cfg, tmp_path / "run")
 
 
+def test_when_the_observation_size_differs_from_the_model_expect_failure_at_start_naming_both_sizes(tmp_path,
+                                                                                                    cable_run):
+    cfg = _cfg("train_world_model", [f"data.buffer={cable_run / 'buffer'}", *TINY, "world_model.obs_dim=200"])
+    with pytest.raises(ModelError, match=r"observations of size 260.*obs_dim=200"):
+        train_world_model_run(cfg, tmp_path / "run")
+    assert not (tmp_path / "run" / "checkpoints" / "world_model_train.pt").exists()  # nothing trained
+
+
 def test_when_a_key_is_misspelt_expect_failure_at_start_naming_it():
     with pytest.raises(Exception, match="epocs"):
         _cfg("train_world_model", ["world_model.epocs=3"])
     with pytest.raises(Exception, match="num_inducing"):  # a static-only key on the RSSM
         _cfg("train_world_model", ["model=rssm", "world_model.num_inducing=3"])
+
+
+def test_when_the_data_path_does_not_exist_expect_one_line_naming_the_key(recipe, tmp_path):
+    proc = recipe("train_world_model", "data.buffer=/nonexistent/buffer", f"hydra.run.dir={tmp_path / 'run'}")
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("error: data.buffer") and "/nonexistent/buffer does not exist" in last
+
+
+@pytest.mark.parametrize("content", ["own_summary", "collect_run"])
+def test_when_the_run_folder_is_not_a_model_run_expect_refusal_and_nothing_overwritten(tmp_path, cable_run, content):
+    folder = tmp_path / "f"
+    folder.mkdir()
+    if content == "own_summary":  # a user's folder with a summary.json of their own
+        (folder / "summary.json").write_text("mine")
+    else:  # a collect run folder (its buffer beside it)
+        (folder / "buffer").mkdir()
+        (folder / "summary.json").write_text("collect")
+    for resume in (False, True):
+        with pytest.raises(FileExistsError, match="not a world-model run folder"):
+            train_world_model_run(_cfg("train_world_model", [f"data.buffer={cable_run / 'buffer'}", *TINY,
+                                                             f"resume={str(resume).lower()}"]), folder)
+    assert (folder / "summary.json").read_text() in ("mine", "collect")
+    expected = ["summary.json"] if content == "own_summary" else ["buffer", "summary.json"]
+    assert sorted(p.name for p in folder.iterdir()) == expected
