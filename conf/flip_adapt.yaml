@@ -1,9 +1,9 @@
 # recipes/flip_adapt.py (dissertation §2.5.3-2.5.4): a large-page nominal (a flip_nominal run) adapted to small
 # pages by perceptual coupling (eq. 2.21) under the trace-matching reward (eq. 2.22), from touch alone.
 #   python recipes/flip_adapt.py nominal=<flip_nominal large run>                               # PCA, goal known
-#   python recipes/flip_adapt.py nominal=<run> adapt.representation=apical                      # §2.5.3, 36-D
-#   python recipes/flip_adapt.py nominal=<run> adapt.goal=learned                               # §2.5.4, 28-D
-#   python recipes/flip_adapt.py -m nominal=<run> seed=0,1,2 adapt.representation=apical,pca    # three trials each
+#   python recipes/flip_adapt.py nominal=<run> representation=apical                            # §2.5.3, 36-D
+#   python recipes/flip_adapt.py nominal=<run> goal=learned                                     # §2.5.4, 28-D
+#   python recipes/flip_adapt.py -m nominal=<run> seed=0,1,2 representation=apical,pca          # three trials each
 #   python recipes/flip_adapt.py nominal=<run> reference=<flip_nominal small run>               # + the "ideal" of figs. 2.13-2.14
 defaults:
   - flip_adapt_schema
@@ -22,10 +22,10 @@ recorder:
   file: flip_adapt.mcap           # recordings/flip_adapt_<page>.mcap
   multirate:
     tactile/pac: {axis: -1, rate_hz: 2200.0}
+representation: pca               # apical (4-D) | pca (3-D); §2.5.4 uses pca
+goal: known                       # known (§2.5.3) | learned (§2.5.4: + the goal y-coordinate)
+page: small                       # §2.5.3-2.5.4: adapt the large-page nominal to small pages
 adapt:
-  representation: pca             # apical (4-D) | pca (3-D); §2.5.4 uses pca
-  goal: known                     # known (§2.5.3) | learned (§2.5.4: + the goal y-coordinate)
-  page: small                     # §2.5.3-2.5.4: adapt the large-page nominal to small pages
   coupling:
     n_kernels: 3                  # §2.5.3: three Gaussian basis functions per channel
     width_scale: 1.0

@@ -2,8 +2,8 @@
 (eq. 2.21) of a large-page nominal's DMP, learned by policy search to reproduce the nominal tactile traces (eq. 2.22).
 
     python recipes/flip_adapt.py nominal=<flip_nominal run>
-    python recipes/flip_adapt.py nominal=<run> adapt.goal=learned
-    python recipes/flip_adapt.py -m nominal=<run> seed=0,1,2 adapt.representation=apical,pca
+    python recipes/flip_adapt.py nominal=<run> goal=learned
+    python recipes/flip_adapt.py -m nominal=<run> seed=0,1,2 representation=apical,pca
 """
 
 from __future__ import annotations

@@ -480,10 +480,8 @@ class FlipNominalRecipeConfig:
     learning: FlipLearningConfig = field(default_factory=FlipLearningConfig)
 @dataclass
 class FlipAdaptConfig:
-    """The adaptation problem of §2.5.3 / §2.5.4."""
-    representation: str = "pca"  # "apical" (4-D) | "pca" (3-D); §2.5.4 uses pca
-    goal: str = "known"  # "known" (§2.5.3: the small-page demonstration's goal) | "learned" (§2.5.4: + goal y)
-    page: str = "small"  # the novel context (§2.5.3-2.5.4: small pages)
+    """The adaptation problem of §2.5.3 / §2.5.4 (its choices ``representation``, ``goal``, ``page`` are top-level
+    keys of :class:`FlipAdaptRecipeConfig`, named as issue 9 names them)."""
     coupling: CouplingParams = field(default_factory=CouplingParams)
     coupling_exploration_rad: float = 0.03  # 1-sd coupling weight x 1-sd channel deviation -> ~this joint offset
     goal_std_m: float = 0.03  # initial sd of the goal y (m); the world's small/large goals lie ~60 mm apart
@@ -496,6 +494,9 @@ class FlipAdaptRecipeConfig:
     resume: bool = False
     nominal: str = MISSING  # a flip_nominal run folder (its large-page nominal)
     reference: str | None = None  # optional: a flip_nominal run on the novel page (the "ideal" of figs. 2.13-2.14)
+    representation: str = "pca"  # "apical" (4-D) | "pca" (3-D); §2.5.4 uses pca
+    goal: str = "known"  # "known" (§2.5.3: the small-page demonstration's goal) | "learned" (§2.5.4: + goal y)
+    page: str = "small"  # the novel context (§2.5.3-2.5.4: small pages)
     env: Any = MISSING
     search: Any = MISSING
     recorder: RecorderConfig = field(default_factory=RecorderConfig)

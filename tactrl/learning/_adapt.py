@@ -33,14 +33,14 @@ from typing import Any
 
 import numpy as np
 from hydra.utils import instantiate
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
 from ..primitives import (DMP, CoupledDMPPolicy, CouplingParams, DemoParams, NominalTraces,
                           PerceptualCoupling, TrajectoryPolicy, cartesian_goal, make_demonstrations)
 from ..rewards import REPRESENTATIONS, fit_representation, trace_reward, tuft_features
 from ..runs import RunDir
-from ._common import (EVAL_STREAM, LEARNING_STREAM, STUDY_STREAM, check_choice, make_search, open_recorder,
-                      rollout_seed, rollout_budget, search_fingerprint, summarise_episodes)
+from ._common import (EVAL_STREAM, LEARNING_STREAM, STUDY_STREAM, check_choice, check_positive_int, config_dataclass,
+                      make_search, open_recorder, rollout_seed, rollout_budget, search_fingerprint, summarise_episodes)
 from ._episodes import Episode, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, Schedule
@@ -75,7 +75,7 @@ def reachable_goal_y(arm, z_m: float, phi_rad: float, y0_m: float, step_m: float
             return False
 
     if not ok(y0_m):
-        raise LearningError(f"the nominal's goal y = {y0_m:.4f} m is not reachable at z = {z_m:.4f} m", "adapt.goal")
+        raise LearningError(f"the nominal's goal y = {y0_m:.4f} m is not reachable at z = {z_m:.4f} m", "goal")
     lo = hi = y0_m
     while ok(lo - step_m) and lo - y0_m > -1.0:
         lo -= step_m
@@ -232,9 +232,16 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
 
     run = RunDir(run_dir)
     a, lc = cfg.adapt, cfg.learning
-    rep_name = check_choice(str(a.representation), REPRESENTATIONS, "adapt.representation")
-    goal_mode = check_choice(str(a.goal), GOALS, "adapt.goal")
-    page = check_choice(str(a.page), ("small", "large"), "adapt.page")
+    rep_name = check_choice(str(cfg.representation), REPRESENTATIONS, "representation")
+    goal_mode = check_choice(str(cfg.goal), GOALS, "goal")
+    page = check_choice(str(cfg.page), ("small", "large"), "page")
+    for key in ("eval_rollouts", "batch"):
+        check_positive_int(lc[key], f"learning.{key}")
+    check_positive_int(a.study_rollouts, "adapt.study_rollouts")
+    coupling_params = config_dataclass(CouplingParams, a.coupling, "adapt.coupling")
+    for key in ("coupling_exploration_rad", "goal_std_m"):
+        if not (math.isfinite(float(a[key])) and float(a[key]) > 0):
+            raise LearningError(f"adapt.{key} must be finite and > 0, got {a[key]!r}", f"adapt.{key}")
     skill = load_skill(cfg.nominal, "nominal")
     if skill.page == page:
         log.warning("flip_adapt: the nominal (%s) was learned on the %s page already: nothing to adapt to", cfg.nominal, page)
@@ -242,7 +249,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     if cfg.get("reference"):
         reference = load_skill(cfg.reference, "reference")
         if reference.page != page:
-            raise LearningError(f"reference={cfg.reference} is a {reference.page}-page nominal; adapt.page is {page}",
+            raise LearningError(f"reference={cfg.reference} is a {reference.page}-page nominal; page is {page}",
                                 "reference")
     total = rollout_budget(lc.rollouts, PAPER_UPDATES[goal_mode])
     if int(lc.workers) != 1:
@@ -260,7 +267,6 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         noms = {name: rep.traces(skill.pdc, skill.electrodes).mean(axis=0) for name, rep in reps.items()}
         rep = reps[rep_name]
         known_goal = _known_goal(skill, env)
-        coupling_params = CouplingParams(**OmegaConf.to_container(a.coupling, resolve=True))
         recorder = open_recorder(cfg, run, env, page, skill.sensor_seed, "flip_adapt.mcap")
         problem = AdaptationProblem(env, skill, rep, noms[rep_name], goal_mode, known_goal, coupling_params,
                                     int(cfg.seed), recorder)

@@ -119,6 +119,27 @@ def summarise_episodes(episodes: list[Episode], rewards: np.ndarray, step_s: flo
     return out
 
 
+def config_dataclass(cls, values: Any, key: str):
+    """``cls(**values)`` for a config node at ``key`` (e.g. ``DMPParams`` at ``dmp``): a value the class rejects
+    becomes a :class:`LearningError` naming the config key (``dmp.n_kernels``), not the class field."""
+    if isinstance(values, DictConfig):
+        values = OmegaConf.to_container(values, resolve=True)
+    values = {k: (tuple(v) if isinstance(v, list) else v) for k, v in dict(values).items()}
+    try:
+        return cls(**values)
+    except (TypeError, ValueError) as err:
+        message = str(err).replace(f"{cls.__name__}.", f"{key}.")
+        field = next((f"{key}.{k}" for k in values if f"{key}.{k} " in message), key)
+        raise LearningError(f"config {message}", field) from err
+
+
+def check_positive_int(value: Any, key: str, minimum: int = 1) -> int:
+    """``int(value)``, or a :class:`LearningError` naming ``key`` when it is below ``minimum`` or not an integer."""
+    if isinstance(value, bool) or int(value) != value or int(value) < minimum:
+        raise LearningError(f"{key} must be an integer >= {minimum}, got {value!r}", key)
+    return int(value)
+
+
 def check_choice(value: str, allowed: tuple[str, ...], key: str) -> str:
     if value not in allowed:
         raise LearningError(f"{key} must be one of {list(allowed)}, got {value!r}", key)

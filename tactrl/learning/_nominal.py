@@ -29,8 +29,8 @@ from ..envs import PageFlipRolloutPool
 from ..primitives import DMP, DMPParams, DMPPolicy, DemoParams, make_demonstrations
 from ..rewards import FeatureMoments, NominalRewardWeights, nominal_reward, tared_features
 from ..runs import RunDir
-from ._common import (EVAL_STREAM, LEARNING_STREAM, check_choice, exploration_cov, make_search, open_recorder,
-                      rollout_seed, rollout_budget, search_fingerprint, summarise_episodes)
+from ._common import (EVAL_STREAM, LEARNING_STREAM, check_choice, check_positive_int, config_dataclass, exploration_cov,
+                      make_search, open_recorder, rollout_seed, rollout_budget, search_fingerprint, summarise_episodes)
 from ._episodes import Episode, episode_from_rollout, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, Schedule
@@ -106,18 +106,24 @@ class NominalEvaluator:
 
 
 def reward_weights(cfg: DictConfig, page: str) -> NominalRewardWeights:
+    """The eq. 2.15 weights of ``reward.<page>`` (a bad value fails naming ``reward.<page>.<name>``)."""
     w = cfg.reward[page]
-    return NominalRewardWeights(alpha=float(w.alpha), sigma=float(w.sigma), lam=float(w.lam), phi_hz=float(cfg.reward.phi_hz))
+    try:
+        return NominalRewardWeights(alpha=float(w.alpha), sigma=float(w.sigma), lam=float(w.lam),
+                                    phi_hz=float(cfg.reward.phi_hz))
+    except ValueError as err:
+        what = getattr(err, "what", None)
+        key = "reward.phi_hz" if what == "phi_hz" else f"reward.{page}.{what}"
+        raise LearningError(f"{key}: {err}", key) from err
 
 
 def demo_dmp(cfg: DictConfig, env) -> tuple[DMP, Any]:
     """The demonstration of ``cfg.demo`` on ``env``'s page and its fitted DMP (eq. 2.6; tau = the movement's
     duration, goal = its end, joint limits = the arm's)."""
-    demo_params = DemoParams(**{k: (tuple(v) if isinstance(v, list) else v)
-                                for k, v in OmegaConf.to_container(cfg.demo.params, resolve=True).items()})
+    demo_params = config_dataclass(DemoParams, cfg.demo.params, "demo.params")
+    params = config_dataclass(DMPParams, cfg.dmp, "dmp")
     demo = make_demonstrations(str(cfg.demo.family), 1, env.geometry, env.arm, seed=int(cfg.demo.seed),
                                params=demo_params)[0]
-    params = DMPParams(**OmegaConf.to_container(cfg.dmp, resolve=True))
     dmp = DMP.fit(demo.t_s, demo.joints, tau_s=demo.move_s, params=params, limits=env.arm.limits)
     return dmp.with_start(env.home_joints), demo
 
@@ -131,11 +137,11 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     check_choice(str(cfg.demo.family), ("semi_circular", "warping", "aggressive"), "demo.family")
     lc = cfg.learning
     total = rollout_budget(lc.rollouts, PAPER_UPDATES[page])
-    if int(lc.eval_rollouts) < 1 or int(lc.batch) < 1:
-        raise LearningError("learning.eval_rollouts and learning.batch must be >= 1", "learning")
-    if int(lc.workers) < 1:
-        raise LearningError(f"learning.workers must be >= 1, got {lc.workers}", "learning.workers")
+    for key in ("eval_rollouts", "batch", "workers"):
+        check_positive_int(lc[key], f"learning.{key}")
     weights = reward_weights(cfg, page)
+    config_dataclass(DMPParams, cfg.dmp, "dmp")  # checked before the env is built
+    config_dataclass(DemoParams, cfg.demo.params, "demo.params")
     env = instantiate(cfg.env, page=page, seed=int(cfg.sensor_seed), _convert_="object")
     recorder = pool = None
     try:

@@ -80,7 +80,7 @@ def test_when_resuming_with_another_search_config_expect_an_error_naming_it(nomi
 
 def test_flip_adapt_learns_coupling_and_goal_from_the_nominal(nominal_run, tmp_path):
     nominal, _ = nominal_run
-    cfg = composed("flip_adapt", TINY_WORLD + TINY_LEARNING + [f"nominal={nominal}", "adapt.goal=learned",
+    cfg = composed("flip_adapt", TINY_WORLD + TINY_LEARNING + [f"nominal={nominal}", "goal=learned",
                                                                "adapt.study_rollouts=1"])
     summary = flip_adapt_run(cfg, tmp_path)
     assert summary["dims"] == 28  # §2.5.4: 3 PCA channels x 3 kernels x 3 joints + goal y
@@ -134,5 +134,48 @@ def test_when_episode_lengths_differ_from_the_nominal_expect_an_error_naming_the
 
 
 def test_when_a_choice_is_misspelt_expect_the_cli_to_name_it(recipe, tmp_path):
-    proc = recipe("flip_adapt", "nominal=x", "adapt.representation=tuft", f"hydra.run.dir={tmp_path / 'a'}")
-    assert proc.returncode != 0 and "adapt.representation" in proc.stderr
+    proc = recipe("flip_adapt", "nominal=x", "representation=tuft", f"hydra.run.dir={tmp_path / 'a'}")
+    assert proc.returncode != 0 and "representation" in proc.stderr
+
+
+@pytest.mark.parametrize("override, key", [
+    ("dmp.n_kernels=0", "dmp.n_kernels"),
+    ("dmp.alpha_y=-1", "dmp.alpha_y"),
+    ("demo.params.rate_hz=0", "demo.params.rate_hz"),
+    ("reward.large.alpha=-1", "reward.large.alpha"),
+    ("reward.phi_hz=0", "reward.phi_hz"),
+    ("learning.eval_rollouts=0", "learning.eval_rollouts"),
+    ("learning.batch=0", "learning.batch"),
+    ("learning.rollouts=0", "learning.rollouts"),
+    ("learning.exploration_rad=[0.01,0.0,0.01]", "learning.exploration_rad"),
+])
+def test_when_a_flip_nominal_value_is_out_of_range_expect_an_error_naming_its_key(override, key, tmp_path):
+    with pytest.raises(LearningError, match=key.replace(".", r"\.")) as err:
+        flip_nominal_run(composed("flip_nominal", TINY_NOMINAL + [override]), tmp_path)
+    assert err.value.key == key
+    assert not (tmp_path / "checkpoints" / "search.pt").exists()  # nothing ran
+
+
+@pytest.mark.parametrize("override, key", [
+    ("adapt.coupling.n_kernels=0", "adapt.coupling.n_kernels"),
+    ("adapt.coupling.width_scale=0", "adapt.coupling.width_scale"),
+    ("adapt.goal_std_m=0", "adapt.goal_std_m"),
+    ("adapt.coupling_exploration_rad=-0.1", "adapt.coupling_exploration_rad"),
+    ("adapt.study_rollouts=0", "adapt.study_rollouts"),
+    ("learning.eval_rollouts=0", "learning.eval_rollouts"),
+    ("goal=guessed", "goal"),
+    ("page=medium", "page"),
+])
+def test_when_a_flip_adapt_value_is_out_of_range_expect_an_error_naming_its_key(override, key, tmp_path):
+    # checked before the nominal run folder is even read (this one does not exist)
+    cfg = composed("flip_adapt", TINY_WORLD + [f"nominal={tmp_path / 'nope'}", override])
+    with pytest.raises(LearningError, match=key.replace(".", r"\.")) as err:
+        flip_adapt_run(cfg, tmp_path / "a")
+    assert err.value.key == key
+
+
+def test_flip_adapt_takes_representation_goal_and_page_as_top_level_keys():
+    """Issue 9 names the choices ``representation=apical|pca`` and ``goal=known|learned``."""
+    cfg = composed("flip_adapt", ["nominal=x", "representation=apical", "goal=learned", "page=small"])
+    assert (cfg.representation, cfg.goal, cfg.page) == ("apical", "learned", "small")
+    assert "representation" not in cfg.adapt and "goal" not in cfg.adapt
