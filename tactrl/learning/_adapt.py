@@ -39,8 +39,9 @@ from ..primitives import (DMP, CoupledDMPPolicy, CouplingParams, DemoParams, Nom
                           PerceptualCoupling, TrajectoryPolicy, cartesian_goal, make_demonstrations)
 from ..rewards import REPRESENTATIONS, fit_representation, trace_reward, tuft_features
 from ..runs import RunDir
-from ._common import (EVAL_STREAM, LEARNING_STREAM, STUDY_STREAM, check_choice, check_positive_int, config_dataclass,
-                      make_search, open_recorder, rollout_seed, rollout_budget, search_fingerprint, summarise_episodes)
+from ._common import (EVAL_STREAM, FLIPPED_DEG, LEARNING_STREAM, STUDY_STREAM, check_choice, check_positive_int,
+                      config_dataclass, make_search, open_recorder, rollout_seed, rollout_budget, search_fingerprint,
+                      summarise_episodes)
 from ._episodes import Episode, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, Schedule
@@ -162,7 +163,8 @@ class AdaptationProblem:
         for i, ep in enumerate(episodes):
             rec = {f"reward_{c}": float(per[i, k]) for k, c in enumerate(self.representation.channels)}
             rec.update(binder_mm=ep.binder_displacement_mm,
-                       final_page_angle_deg=float(np.degrees(ep.page_angle[-1])), final_pinch_y_m=float(ep.pinch[-1, 0]),
+                       final_page_angle_deg=float(np.degrees(ep.page_angle[-1])),
+                       flipped=float(np.degrees(ep.page_angle[-1]) >= FLIPPED_DEG), final_pinch_y_m=float(ep.pinch[-1, 0]),
                        clipped=float(ep.clipped), truncated=float(ep.truncated))
             y = self.goal_y(samples[i])
             if y is not None:
@@ -348,6 +350,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
             "seed": int(cfg.seed), "search": str(cfg.search.get("_target_")), "dims": problem.dims,
             "updates": len(history.updates), "rollouts": history.rollouts, "resumed": resumed,
             "learning_curve": history.learning_curve(int(lc.batch)),
+            "success_curve": history.batched("flipped", int(lc.batch)),
             "initial": initial, "final": final, "goal_y": goal_y, "reference": summary_ref,
             "pca_explained_variance_ratio": pca.explained_variance_ratio.tolist(),
             "pca_explained_variance": pca.explained_variance,

@@ -21,6 +21,10 @@ log = logging.getLogger(__name__)
 
 LEARNING_STREAM, EVAL_STREAM, STUDY_STREAM = 1, 2, 3
 SUMMARY_METRICS = ("max_dpdc", "max_delectrode", "binder_displacement_mm", "final_page_angle_deg")
+# A rollout flipped the page when it ends with the page at least this far over (deg, 0 flat, 180 flat on the other
+# side): every demonstration family of the page world ends at 164-174 deg (tactrl/assets/page_flip/README.md), a
+# page dropped short of vertical falls back to ~0.
+FLIPPED_DEG = 150.0
 
 
 def rollout_seed(seed: int, stream: int, index: int) -> int:
@@ -105,7 +109,8 @@ def search_fingerprint(search: Any, cfg_search: DictConfig) -> dict:
 
 def summarise_episodes(episodes: list[Episode], rewards: np.ndarray, step_s: float, move_s: float) -> dict[str, float]:
     """``reward_mean`` and the flip_demos figures (:func:`tactrl.data.flip_metrics`) averaged over ``episodes``,
-    with their standard deviations."""
+    with their standard deviations, and ``success_rate``: the fraction of rollouts that flipped the page (final
+    page angle >= ``FLIPPED_DEG``)."""
     rows = [flip_metrics(ep.flip_traces(step_s), move_s) for ep in episodes]
     out: dict[str, float] = {"reward_mean": float(np.mean(rewards)), "reward_std": float(np.std(rewards)),
                              "rollouts": len(episodes)}
@@ -116,6 +121,8 @@ def summarise_episodes(episodes: list[Episode], rewards: np.ndarray, step_s: flo
     for k in ("max_dpdc_late", "max_delectrode_late"):
         out[k] = float(np.mean([r[k] for r in rows]))
     out["truncated"] = int(sum(ep.truncated for ep in episodes))
+    out["success_rate"] = float(np.mean([r["final_page_angle_deg"] >= FLIPPED_DEG for r in rows]))
+    out["flipped_deg"] = FLIPPED_DEG
     return out
 
 

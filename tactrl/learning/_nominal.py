@@ -29,8 +29,9 @@ from ..envs import PageFlipRolloutPool
 from ..primitives import DMP, DMPParams, DMPPolicy, DemoParams, make_demonstrations
 from ..rewards import FeatureMoments, NominalRewardWeights, nominal_reward, tared_features
 from ..runs import RunDir
-from ._common import (EVAL_STREAM, LEARNING_STREAM, check_choice, check_positive_int, config_dataclass, exploration_cov,
-                      make_search, open_recorder, rollout_seed, rollout_budget, search_fingerprint, summarise_episodes)
+from ._common import (EVAL_STREAM, FLIPPED_DEG, LEARNING_STREAM, check_choice, check_positive_int, config_dataclass,
+                      exploration_cov, make_search, open_recorder, rollout_seed, rollout_budget, search_fingerprint,
+                      summarise_episodes)
 from ._episodes import Episode, episode_from_rollout, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, Schedule
@@ -95,6 +96,7 @@ class NominalEvaluator:
             records.append({"pdc": float(r.pdc[i]), "electrode": float(r.electrode[i]), "markers": float(r.markers[i]),
                             "binder_mm": float(r.binder_mm[i]), "gamma": float(r.gamma[i].sum()),
                             "lambda": float(r.lam[i].sum()), "final_page_angle_deg": float(np.degrees(ep.page_angle[-1])),
+                            "flipped": float(np.degrees(ep.page_angle[-1]) >= FLIPPED_DEG),
                             "clipped": float(ep.clipped), "truncated": float(ep.truncated)})
         return r.total, records, sum(ep.sim_s for ep in episodes), sum(ep.wall_s for ep in episodes)
 
@@ -200,6 +202,7 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
             "learning_curve": curve,
             "reward_components": {k: history.batched(k, int(lc.batch)) for k in ("pdc", "electrode", "markers")},
             "binder_curve_mm": history.batched("binder_mm", int(lc.batch)),
+        "success_curve": history.batched("flipped", int(lc.batch)),
             "initial": initial, "final": final,
             "realtime_factor": sim_s / wall_s if wall_s > 0 else float("nan"),
             "sim_seconds": sim_s, "rollout_wall_seconds": wall_s, "wall_seconds": time.perf_counter() - t_start,

@@ -49,6 +49,13 @@ def test_flip_nominal_writes_the_summary_the_issue_names(nominal_run):
         for key in ("reward_mean", "max_dpdc", "max_delectrode", "binder_displacement_mm", "final_page_angle_deg"):
             assert isinstance(summary[part][key], float), (part, key)
         assert summary[part]["rollouts"] == 2
+        # success: the page ends at least FLIPPED_DEG over, per evaluation rollout
+        angle_ok = summary[part]["final_page_angle_deg"] >= summary[part]["flipped_deg"]
+        assert summary[part]["success_rate"] in (0.0, 0.5, 1.0)
+        if summary[part]["final_page_angle_deg_std"] == 0.0:
+            assert summary[part]["success_rate"] == float(angle_ok)
+    assert [c["rollouts"] for c in summary["success_curve"]] == [2, 4]
+    assert all(0.0 <= c["mean"] <= 1.0 for c in summary["success_curve"])
     assert summary["realtime_factor"] > 0
     for plot in ("learning_curve", "reward_components", "electrodes_bottom", "pdc", "binder_displacement",
                  "gripper_path"):
