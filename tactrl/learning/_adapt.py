@@ -232,6 +232,9 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     """Run the flip_adapt recipe in ``run_dir``; returns (and writes) ``summary.json``."""
     from ..viz import plot_learning_curves, plot_paths, plot_reward_boxes, plot_trace_distributions
 
+    from ..config import validate_seed
+
+    validate_seed(cfg, "seed")
     run = RunDir(run_dir)
     a, lc = cfg.adapt, cfg.learning
     rep_name = check_choice(str(cfg.representation), REPRESENTATIONS, "representation")

@@ -134,6 +134,10 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     """Run the flip_nominal recipe in ``run_dir``; returns (and writes) ``summary.json``."""
     from ..viz import plot_learning_curves, plot_nominal_before_after
 
+    from ..config import validate_seed
+
+    validate_seed(cfg, "seed")
+    validate_seed(cfg, "sensor_seed")
     run = RunDir(run_dir)
     page = check_choice(str(cfg.page), PAGES, "page")
     check_choice(str(cfg.demo.family), ("semi_circular", "warping", "aggressive"), "demo.family")
