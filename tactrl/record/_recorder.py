@@ -11,10 +11,6 @@ chaining (next[k] != root[k+1]). Each begin and end is a message on ``/tactrl/ep
 ``tactrl.episode`` metadata record). ``log_time = base_ns + round(t * 1e9)`` with ``t`` the time key (s):
 ``timeline="episodes"`` lays episodes end to end (``episode_gap_s`` apart), ``"absolute"`` uses
 ``base_ns = 0``. Without a time key, the wall clock.
-
-Writer: foxglove-sdk's MCAP writer (Rust; zstd on its own thread) on a ``foxglove.Context`` of the
-recorder's own, so several recorders never share channels; ``live=True`` serves the same Context over
-Foxglove's WebSocket protocol (``ws://host:port``).
 """
 
 from __future__ import annotations
@@ -42,8 +38,8 @@ from tensordict import TensorDictBase
 from ._errors import RecorderClosedError, RecordingError, ShapeMismatchError
 from ._provenance import git_revision, mjcf_files, tactrl_version
 from ._schema import (
-    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, Episode, TensorView, channel_metadata,
-    key_topic, tensor_head, to_wire, wire_schema,
+    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, Episode, TensorView, as_key,
+    channel_metadata, tensor_head, to_wire, wire_schema,
 )
 
 log = logging.getLogger(__name__)
@@ -51,11 +47,6 @@ Key = tuple[str, ...]
 TRAJ_KEY: Key = ("collector", "traj_ids")  # same as tactrl.data.TRAJ_KEY (record sits below data)
 _MEDIA = {".xml": "application/xml", ".json": "application/json", ".yaml": "application/yaml", ".txt": "text/plain"}
 _COMPRESSION = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}
-
-
-def as_key(key: str | Iterable[str]) -> Key:
-    """``"tactile/markers"`` or ``("tactile","markers")`` -> ``("tactile","markers")``."""
-    return tuple(p for p in key.split("/") if p) if isinstance(key, str) else tuple(key)
 
 
 @dataclass(frozen=True)
@@ -121,7 +112,8 @@ class _Stream:
 
 
 class _Sink:
-    """The MCAP writer (foxglove-sdk) and the optional WebSocket server, on one Context of their own."""
+    """foxglove-sdk's MCAP writer (Rust; zstd on its own thread) and the optional WebSocket server (``live``), on
+    a ``foxglove.Context`` of this recorder's own, so several recorders never share channels."""
 
     def __init__(self, path: Path, chunk_size: int, compression: str, crc: bool, chunked: bool,
                  live: tuple[str, int] | None) -> None:
@@ -235,6 +227,8 @@ class Recorder:
         handle_signals: on SIGINT/SIGTERM close the file with its summary (at once, or when a ``write`` in
             progress finishes), then let the signal act as before. ``False``: no handler.
         fsync: fsync the file at every episode end and on close (power-loss safety).
+        overwrite: replace a file already at ``path``; ``False`` (default): an existing file raises
+            :class:`FileExistsError` naming it, and is left as it was.
         flush_s: close the open chunk after a ``write`` when this much wall time passed since the last flush,
             so a SIGKILL loses at most the writes of the last ``flush_s`` seconds (plus the one in flight);
             a 5 Hz robot loop then loses no finished step (``tools/bench/recorder_kill.py``). ``None``: chunks
@@ -255,11 +249,15 @@ class Recorder:
                  attachments: Iterable[str | Path | tuple[str, bytes, str]] = (),
                  metadata: Mapping[str, Mapping[str, str]] | None = None, handle_signals: bool = True,
                  fsync: bool = False, episode_gap_s: float = 1.0, live: bool = False,
-                 live_host: str = "127.0.0.1", live_port: int = 8765, flush_s: float | None = 0.2) -> None:
+                 live_host: str = "127.0.0.1", live_port: int = 8765, flush_s: float | None = 0.2,
+                 overwrite: bool = False) -> None:
         if compression not in _COMPRESSION or timeline not in ("episodes", "absolute") or not chunk_size >= 1:
             raise ValueError("Recorder: compression must be zstd, lz4 or none, timeline 'episodes' or 'absolute', "
                              f"chunk_size >= 1 byte; got {compression!r}, {timeline!r}, {chunk_size!r}")
         self.path = Path(path)
+        if self.path.exists() and not overwrite:  # never replace a file tactrl did not write (or was not told to)
+            raise FileExistsError(f"{self.path}: exists; the Recorder writes a new file only "
+                                  "(choose another path, or pass overwrite=True to replace it)")
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.time_key = None if time_key is None else as_key(time_key)
         self.timeline, self.fsync, self.flush_s, self._flushed_at = timeline, fsync, flush_s, time.monotonic()
@@ -270,7 +268,7 @@ class Recorder:
         self._channels: dict[tuple[str, Key], _Channel] = {}
         self._streams: dict[int, _Stream] = {}
         self._warned: set[Key] = set()
-        self._closed, self._guarded, self._live_host = False, handle_signals, live_host
+        self._closed, self._live_host = False, live_host
         self._lock = threading.Lock()     # held for the whole of write / end_episode / flush / close
         self._owner: int | None = None    # thread id of the holder
         self._pending_close: str | None = None  # a close asked for by a signal
@@ -346,9 +344,8 @@ class Recorder:
             self._lock.release()
             if self._pending_close is not None and not self._closed:
                 self.close(self._pending_close)
-            if self._closed and self._guarded:
-                self._guarded = False
-                _unregister(self)
+            if self._closed:
+                _unregister(self)  # idempotent; restores the handlers once no recorder is open
             pending, self._pending_signal = self._pending_signal, None
             if pending is not None and self._closed:
                 _pass_on(*pending)
@@ -361,7 +358,8 @@ class Recorder:
                 raise ShapeMismatchError(f"key {key}: written {list(shape)} {t.dtype}, the channel was registered "
                                          f"as {list(ch.shape)} {ch.dtype}", path=self.path, channel=ch.topic)
             return ch
-        (schema, wire), topic, mr = wire_schema(t.dtype), key_topic(key, role), self.multirate.get(key)
+        (schema, wire), mr = wire_schema(t.dtype), self.multirate.get(key)
+        topic = ("/next/" if role == "next" else "/") + "/".join(key)
         step_bytes = int(np.prod(shape, dtype=np.int64)) * wire.itemsize
         axis, n, msg_shape, offsets, extra = None, 1, shape, (0,), {}
         if mr is not None:
@@ -574,11 +572,8 @@ class Recorder:
         self._sink.flush()
         self._flushed_at = time.monotonic()
         if self.fsync:
-            fd = os.open(self.path, os.O_RDONLY)
-            try:
-                os.fsync(fd)
-            finally:
-                os.close(fd)
+            with open(self.path, "rb") as f:
+                os.fsync(f.fileno())
         self.stats.messages_durable = self.stats.messages
 
     def end_episode(self, row: int | None = None) -> None:
