@@ -49,6 +49,13 @@ def test_flip_nominal_writes_the_summary_the_issue_names(nominal_run):
         for key in ("reward_mean", "max_dpdc", "max_delectrode", "binder_displacement_mm", "final_page_angle_deg"):
             assert isinstance(summary[part][key], float), (part, key)
         assert summary[part]["rollouts"] == 2
+        # success: the page ends at least FLIPPED_DEG over, per evaluation rollout
+        angle_ok = summary[part]["final_page_angle_deg"] >= summary[part]["flipped_deg"]
+        assert summary[part]["success_rate"] in (0.0, 0.5, 1.0)
+        if summary[part]["final_page_angle_deg_std"] == 0.0:
+            assert summary[part]["success_rate"] == float(angle_ok)
+    assert [c["rollouts"] for c in summary["success_curve"]] == [2, 4]
+    assert all(0.0 <= c["mean"] <= 1.0 for c in summary["success_curve"])
     assert summary["realtime_factor"] > 0
     for plot in ("learning_curve", "reward_components", "electrodes_bottom", "pdc", "binder_displacement",
                  "gripper_path"):
@@ -80,7 +87,7 @@ def test_when_resuming_with_another_search_config_expect_an_error_naming_it(nomi
 
 def test_flip_adapt_learns_coupling_and_goal_from_the_nominal(nominal_run, tmp_path):
     nominal, _ = nominal_run
-    cfg = composed("flip_adapt", TINY_WORLD + TINY_LEARNING + [f"nominal={nominal}", "adapt.goal=learned",
+    cfg = composed("flip_adapt", TINY_WORLD + TINY_LEARNING + [f"nominal={nominal}", "goal=learned",
                                                                "adapt.study_rollouts=1"])
     summary = flip_adapt_run(cfg, tmp_path)
     assert summary["dims"] == 28  # §2.5.4: 3 PCA channels x 3 kernels x 3 joints + goal y
@@ -134,5 +141,51 @@ def test_when_episode_lengths_differ_from_the_nominal_expect_an_error_naming_the
 
 
 def test_when_a_choice_is_misspelt_expect_the_cli_to_name_it(recipe, tmp_path):
-    proc = recipe("flip_adapt", "nominal=x", "adapt.representation=tuft", f"hydra.run.dir={tmp_path / 'a'}")
-    assert proc.returncode != 0 and "adapt.representation" in proc.stderr
+    proc = recipe("flip_adapt", "nominal=x", "representation=tuft", f"hydra.run.dir={tmp_path / 'a'}")
+    assert proc.returncode != 0 and "representation" in proc.stderr
+
+
+@pytest.mark.parametrize("override, key", [
+    ("dmp.n_kernels=0", "dmp.n_kernels"),
+    ("dmp.alpha_y=-1", "dmp.alpha_y"),
+    ("demo.params.rate_hz=0", "demo.params.rate_hz"),
+    ("reward.large.alpha=-1", "reward.large.alpha"),
+    ("reward.phi_hz=0", "reward.phi_hz"),
+    ("learning.eval_rollouts=0", "learning.eval_rollouts"),
+    ("learning.batch=0", "learning.batch"),
+    ("learning.rollouts=0", "learning.rollouts"),
+    ("learning.exploration_rad=[0.01,0.0,0.01]", "learning.exploration_rad"),
+    ("seed=-1", "seed"),
+    ("sensor_seed=-2", "sensor_seed"),
+])
+def test_when_a_flip_nominal_value_is_out_of_range_expect_an_error_naming_its_key(override, key, tmp_path):
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")) as err:
+        flip_nominal_run(composed("flip_nominal", TINY_NOMINAL + [override]), tmp_path)
+    assert getattr(err.value, "key", key) == key
+    assert not (tmp_path / "checkpoints" / "search.pt").exists()  # nothing ran
+
+
+@pytest.mark.parametrize("override, key", [
+    ("adapt.coupling.n_kernels=0", "adapt.coupling.n_kernels"),
+    ("adapt.coupling.width_scale=0", "adapt.coupling.width_scale"),
+    ("adapt.goal_std_m=0", "adapt.goal_std_m"),
+    ("adapt.coupling_exploration_rad=-0.1", "adapt.coupling_exploration_rad"),
+    ("adapt.study_rollouts=0", "adapt.study_rollouts"),
+    ("learning.eval_rollouts=0", "learning.eval_rollouts"),
+    ("goal=guessed", "goal"),
+    ("page=medium", "page"),
+    ("seed=-1", "seed"),
+])
+def test_when_a_flip_adapt_value_is_out_of_range_expect_an_error_naming_its_key(override, key, tmp_path):
+    # checked before the nominal run folder is even read (this one does not exist)
+    cfg = composed("flip_adapt", TINY_WORLD + [f"nominal={tmp_path / 'nope'}", override])
+    with pytest.raises(ValueError, match=key.replace(".", r"\.")) as err:
+        flip_adapt_run(cfg, tmp_path / "a")
+    assert getattr(err.value, "key", key) == key
+
+
+def test_flip_adapt_takes_representation_goal_and_page_as_top_level_keys():
+    """Issue 9 names the choices ``representation=apical|pca`` and ``goal=known|learned``."""
+    cfg = composed("flip_adapt", ["nominal=x", "representation=apical", "goal=learned", "page=small"])
+    assert (cfg.representation, cfg.goal, cfg.page) == ("apical", "learned", "small")
+    assert "representation" not in cfg.adapt and "goal" not in cfg.adapt
