@@ -14,6 +14,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 from .envs import CableWorldParams, PageWorldParams
+from .hardware import CableLimits, HardwareCableParams, HardwarePageParams, PageLimits
 from .primitives import FAMILIES, DemoParams
 from .sensors import BioTacParams, GelSightParams
 
@@ -75,6 +76,8 @@ class CollectConfig:
     slice_len: int = 50  # §3.4.2: sequences of 50 datapoints
     progress: bool = True
     plot_fields: int = 4  # marker fields drawn as arrows in plots/marker_fields.png
+    backend: str = "local"  # local (torchrl Collector in this process) | ray (RayCollector workers; see RayCollectConfig)
+    ray: RayCollectConfig = field(default_factory=lambda: RayCollectConfig())
 
 
 @dataclass
@@ -141,6 +144,75 @@ class FlipDemosRecipeConfig:
     flip: FlipDemosConfig = field(default_factory=FlipDemosConfig)
 
 
+# ---- hardware ----
+@dataclass
+class SocketDriverConfig:
+    """A robot behind a ZeroMQ server (the loopback): :class:`tactrl.hardware.SocketDriver`."""
+
+    _target_: str = "tactrl.hardware.SocketDriver"
+    address: str = "tcp://127.0.0.1:5555"  # tools/loopback_server.py's default
+    timeout_s: float = 0.1
+    connect_timeout_s: float = 10.0
+    task: str | None = None
+    reset_timeout_s: float = 30.0
+
+
+@dataclass
+class SocketTactileConfig:
+    """The tactile stream of a ZeroMQ robot server: :class:`tactrl.hardware.SocketTactileDriver`."""
+
+    _target_: str = "tactrl.hardware.SocketTactileDriver"
+    address: str = "tcp://127.0.0.1:5555"
+    timeout_s: float = 0.1
+    max_age_s: float = 0.5
+    reference_frames: int = 10  # §3.4.2: the baseline is the mean of 10 frames
+    connect_timeout_s: float = 10.0
+
+
+@dataclass
+class HardwareEnvConfig:
+    """Fields of :class:`tactrl.hardware.HardwareEnv` shared by both tasks. ``robot`` and ``tactile`` hold any
+    driver configs (``_target_`` + its arguments), so a new arm or sensor plugs in by config."""
+
+    _target_: str = "tactrl.hardware.HardwareEnv"
+    task: str = MISSING
+    robot: Any = MISSING  # a RobotDriver config: {_target_: ..., ...}
+    tactile: Any = field(default_factory=dict)  # name -> TactileDriver config
+    read_retries: int = 2
+    retry_backoff_s: float = 0.005
+    seed: int | None = None
+    first_episode: int = 0  # set by a resumed collection
+    handle_signals: bool = True
+
+
+@dataclass
+class HardwareCableEnvConfig(HardwareEnvConfig):
+    """``conf/env/hardware_cable.yaml``: the cable task on a robot (the loopback by default)."""
+
+    task: str = "cable"
+    world: HardwareCableParams = field(default_factory=HardwareCableParams)
+    limits: CableLimits = field(default_factory=CableLimits)
+
+
+@dataclass
+class HardwarePageEnvConfig(HardwareEnvConfig):
+    """``conf/env/hardware_page.yaml``: the page task on a robot (the loopback by default)."""
+
+    task: str = "page"
+    world: HardwarePageParams = field(default_factory=HardwarePageParams)
+    limits: PageLimits = field(default_factory=PageLimits)
+
+
+@dataclass
+class RayCollectConfig:
+    """``collect.ray``: with ``collect.backend=ray`` the ``collect.num_envs`` envs run as Ray workers
+    (torchrl's RayCollector), one env each; ``address`` null starts a local Ray instance."""
+
+    address: str | None = None  # a running cluster (ray://... or auto); null: a local instance
+    num_cpus_per_worker: float = 1.0
+    init_timeout_s: float = 120.0
+
+
 _REGISTERED = False
 
 
@@ -157,12 +229,21 @@ def register_configs() -> ConfigStore:
         cs.store(group="env", name="page_flip_schema", node=PageFlipEnvConfig)
         cs.store(name="flip_demos_schema", node=FlipDemosRecipeConfig)
         cs.store(name="replay_schema", node=ReplayRecipeConfig)
+        # ---- hardware ----
+        cs.store(group="env", name="hardware_cable_schema", node=HardwareCableEnvConfig)
+        cs.store(group="env", name="hardware_page_schema", node=HardwarePageEnvConfig)
         _REGISTERED = True
     return cs
 
 
 __all__ = [
     "FlipDemosConfig",
+    "HardwareCableEnvConfig",
+    "HardwareEnvConfig",
+    "HardwarePageEnvConfig",
+    "RayCollectConfig",
+    "SocketDriverConfig",
+    "SocketTactileConfig",
     "FlipDemosRecipeConfig",
     "PageFlipEnvConfig",
     "CableEnvConfig",

@@ -75,11 +75,34 @@ def collect_episodes(
         max_frames_per_traj=episode_steps, reset_at_each_iter=False, split_trajs=False,
         auto_register_policy_transforms=False,
     )
+    try:
+        return consume_batches(collector, n_envs, episodes, episode_steps, step_s, stats, buffer=buffer, logger=logger,
+                               hooks=hooks, progress=progress, on_batch=on_batch)
+    finally:
+        collector.shutdown()
+
+
+def consume_batches(
+    batches: Iterable[TensorDictBase],
+    n_envs: int,
+    episodes: int,
+    episode_steps: int,
+    step_s: float,
+    stats: CollectStats,
+    buffer: ReplayBuffer | None = None,
+    logger: Any | None = None,
+    hooks: Iterable[BatchHook] = (),
+    progress: bool = True,
+    on_batch: Callable[[CollectStats], None] | None = None,
+) -> CollectStats:
+    """Take collector batches of one episode per env (``[n_envs, T]`` or flat) until ``episodes`` are in:
+    trajectory ids numbered on after ``stats.episodes``, hooks, buffer, metrics, checkpoints, progress.
+    Shared by the local Collector and the Ray backend (:mod:`tactrl.data._ray`)."""
     offset = stats.episodes
     start = time.perf_counter() - stats.wall_seconds
     bar = tqdm(total=episodes, initial=stats.episodes, desc="collect", unit="episode", disable=not progress)
     try:
-        for i, batch in enumerate(collector):
+        for batch in batches:
             batch = batch.reshape(n_envs, episode_steps) if batch.ndim == 1 else batch
             take = min(n_envs, episodes - stats.episodes)
             batch = batch[:take]
@@ -106,7 +129,6 @@ def collect_episodes(
                 break
     finally:
         bar.close()
-        collector.shutdown()
     stats.wall_seconds = time.perf_counter() - start
     return stats
 

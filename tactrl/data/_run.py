@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 from contextlib import ExitStack
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ from torchrl.envs import EnvBase, ParallelEnv, SerialEnv
 from ..runs import RunDir, atomic_write_json
 from ._buffers import load_sequence_buffer, save_buffer, sequence_buffer
 from ._collect import CollectStats, collect_episodes
+from ._ray import check_collect_backend, collect_episodes_ray
 
 log = logging.getLogger(__name__)
 
@@ -37,6 +39,7 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     """Run the collect recipe in ``run_dir``; returns (and writes) ``summary.json``."""
     run = RunDir(run_dir)
     c = cfg.collect
+    backend = check_collect_backend(cfg)
     probe = instantiate(cfg.env, _convert_="object")
     episode_steps = int(probe.world.episode_steps)
     step_s = float(probe.world.step_s)
@@ -57,9 +60,11 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         earlier = buffer[: done.pairs].reshape(done.episodes, episode_steps) if done.episodes else None
         hooks = open_recorder_hooks(cfg, run, params, stack, model_path=getattr(probe, "model_path", None),
                                     earlier=earlier)
-        stats = collect_episodes(make_env, policy, episodes=int(c.rollouts), episode_steps=episode_steps,
-                                 step_s=step_s, buffer=buffer, logger=logger, hooks=hooks,
-                                 progress=bool(c.progress), seed=int(cfg.seed), done=done, on_batch=checkpoint)
+        collect = (partial(collect_episodes_ray, cfg.env, workers=n_envs, ray_cfg=c.ray) if backend == "ray"
+                   else partial(collect_episodes, make_env))
+        stats = collect(policy, episodes=int(c.rollouts), episode_steps=episode_steps,
+                        step_s=step_s, buffer=buffer, logger=logger, hooks=hooks,
+                        progress=bool(c.progress), seed=int(cfg.seed), done=done, on_batch=checkpoint)
     save_buffer(buffer, run.root / "buffer")
     resumed = done.episodes
     data = buffer[:]
