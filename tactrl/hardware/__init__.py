@@ -7,6 +7,7 @@ everything runs without a robot (:class:`SocketDriver`, :class:`SocketTactileDri
 See tactrl/hardware/README.md for the fault table.
 """
 
+from ._camera import GelSightCameraDriver
 from ._drivers import CommandMode, RobotDriver, RobotState, TactileDriver, TactileFrame
 from ._env import HardwareCableParams, HardwareEnv, HardwarePageParams
 from ._errors import (
@@ -26,6 +27,7 @@ __all__ = [
     "DriverTimeoutError",
     "EStopError",
     "FrameError",
+    "GelSightCameraDriver",
     "HardwareCableParams",
     "HardwareDeactivatedError",
     "HardwareEnv",
