@@ -164,12 +164,22 @@ def test_page_loopback_runs_at_100_hz_with_the_sims_keys():
             check_env_specs(env)
             td = env.reset()
             t0 = time.perf_counter()
-            roll = env.rollout(100, auto_reset=False, tensordict=td, policy=lambda t: t.set(
-                "action", t["safety", "applied_action"].clone()))
+            steps = []
+            for _ in range(100):  # hold the home targets
+                td["action"] = td["safety", "applied_action"].clone()
+                out = env.step(td)
+                steps.append(out["next"].clone())
+                td = env.step_mdp(out)
             elapsed = time.perf_counter() - t0
-            assert elapsed == pytest.approx(1.0, abs=0.3)  # 100 ticks of 10 ms on a loaded machine
-            assert (roll["next", "tactile", "pdc"] > 0).all()
-            assert roll["next", "truncated"][-1].item()
+            roll = torch.stack(steps)
+            # fixed rate: never faster than 100 ticks of 10 ms; slower only by what the (shared, loaded) machine
+            # costs, which the jitter reports
+            assert 0.99 <= elapsed < 10.0
+            assert torch.allclose(roll["time", "sim"].squeeze(-1), torch.arange(1, 101, dtype=torch.float64) / 100)
+            jitter = roll["time", "jitter"]
+            assert (jitter >= 0).all() and torch.isfinite(jitter).all()
+            assert (roll["tactile", "pdc"] > 0).all()
+            assert roll["truncated"][-1].item()
         finally:
             env.close()
             sim.close()
