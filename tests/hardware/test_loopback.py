@@ -6,8 +6,12 @@ One cable server serves the module (a free port); the crash test runs last and t
 from __future__ import annotations
 
 import math
+import signal
 import socket
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -19,6 +23,9 @@ from tactrl.hardware import (
     DriverError, DriverTimeoutError, EStopError, HardwareEnv, HardwareReadError, SocketDriver, SocketTactileDriver,
     loopback_request, start_loopback,
 )
+from tactrl.record import inspect_recording, iter_episodes
+
+CHILD = Path(__file__).with_name("_signal_child.py")
 
 
 def stats(server) -> dict:
@@ -131,6 +138,38 @@ def test_when_the_estop_is_pressed_expect_a_typed_error_and_deactivation(cable_l
         assert not env.active and not stats(cable_server)["moving"]
     finally:
         loopback_request(cable_server.address, {"op": "estop", "on": False})
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, pytest.param(signal.SIGINT, marks=pytest.mark.slow)])
+def test_when_signalled_mid_episode_expect_robot_stopped_then_recorder_closed(tmp_path, sig, cable_server):
+    """SIGTERM / SIGINT mid-episode: the robot is stopped first, then the recording is closed whole."""
+    server = cable_server
+    rec = tmp_path / "run.mcap"
+    proc = subprocess.Popen([sys.executable, str(CHILD), server.address, str(rec)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while proc.stdout.readline().strip() != "STEPPING":
+            assert proc.poll() is None and time.monotonic() < deadline, proc.stderr.read()[-3000:]
+        assert loopback_request(server.address, {"op": "stats"})["moving"], proc.stderr
+        stops = loopback_request(server.address, {"op": "stats"})["stops"]
+        proc.send_signal(sig)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    assert proc.returncode != 0, err[-3000:]
+    s = loopback_request(server.address, {"op": "stats"})
+    assert s["stops"] > stops and not s["moving"]  # the stop came from the client, not only from the watchdog
+    # the order: the env's stop is logged before the recorder's close
+    stopped = err.find(f"robot stopped: {sig.name} received")
+    closed = err.find(f"closing the recording on {sig.name}")
+    assert 0 <= stopped < closed, err[-3000:]
+    info = inspect_recording(rec)
+    assert info["status"] == "complete", info
+    steps = sum(len(e.td) for e in iter_episodes(rec))
+    assert steps >= 5
 
 
 def test_when_the_server_crashes_expect_a_typed_error_and_deactivation(cable_loopback_env, cable_server):
