@@ -16,6 +16,7 @@ from ._errors import (
 )
 from ._limits import CableLimits, PageLimits
 from ._loopback import LoopbackProcess, LoopbackServer, start_loopback
+from ._loopback import main as run_loopback_server
 from ._safety import JointBox, SafeCommand, SafetyLayer, SectorWorkspace, Watchdog
 from ._socket import SocketDriver, SocketTactileDriver, loopback_request
 
@@ -53,5 +54,6 @@ __all__ = [
     "TactileFrame",
     "Watchdog",
     "loopback_request",
+    "run_loopback_server",
     "start_loopback",
 ]

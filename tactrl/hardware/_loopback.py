@@ -361,6 +361,7 @@ def start_loopback(task: str = "cable", address: str = "tcp://127.0.0.1:0", watc
 
 
 def main(argv: list[str] | None = None) -> int:
+    """The server's command line (``tools/loopback_server.py``)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--task", choices=("cable", "page"), default="cable")
     parser.add_argument("--address", default="tcp://127.0.0.1:5555",
@@ -379,7 +380,10 @@ def main(argv: list[str] | None = None) -> int:
     world = make_world(args.task, json.loads(args.options))
     server = LoopbackServer(world, args.address, args.watchdog_s)
     print(f"{READY} {server.address} task={args.task} tick_hz={1.0 / world.tick_s:g}", flush=True)
-    server.serve_forever()
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
     return 0
 
 

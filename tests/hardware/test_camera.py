@@ -28,7 +28,7 @@ def fields(n: int) -> np.ndarray:
     return GelSightModel().field(np.hstack([0.04 * k, 0.02 * k]), 0.005 * k[:, 0], np.full(n, 0.75))
 
 
-def test_video_file_frames_give_the_field_with_lost_flags_and_end_of_file_is_a_missing_frame(tmp_path):
+def test_when_the_video_file_ends_expect_a_missing_frame_error_after_its_frames_are_tracked(tmp_path):
     p = TrackerParams()
     rng = np.random.default_rng(3)
     truth = fields(6)
