@@ -90,6 +90,7 @@ class LoopbackServer:
         self._estop = False
         self._pending: list[tuple[float, int, list[bytes]]] = []  # (due, n, frames): late replies
         self._counter = itertools.count()
+        self._drop_at: float | None = None
         self._rebind_at: float | None = None
         self._running = False
 
@@ -196,8 +197,9 @@ class LoopbackServer:
             for k in ("latency_s", "nan_state", "nan_tactile", "silent"):
                 if k in msg:
                     setattr(self.faults, k, type(getattr(self.faults, k))(msg[k]))
-            if msg.get("drop_s"):
-                self._rebind_at = now + float(msg["drop_s"])
+            if msg.get("drop_s"):  # drop a moment later, once this reply is out
+                self._drop_at = now + 0.05
+                self._rebind_at = self._drop_at + float(msg["drop_s"])
             return {"ok": True, "faults": self.faults.__dict__}
         if op == "stats":
             st = self.stats
@@ -225,6 +227,8 @@ class LoopbackServer:
             while self._running:
                 now = time.monotonic()
                 wait = next_tick - now
+                if self._drop_at is not None:
+                    wait = min(wait, self._drop_at - now)
                 if self._pending:
                     wait = min(wait, self._pending[0][0] - now)
                 if self._sock is not None and self._sock.poll(max(int(wait * 1000), 0), zmq.POLLIN):
@@ -232,14 +236,14 @@ class LoopbackServer:
                         if not self._handle(self._sock.recv_multipart()):
                             self._running = False
                             break
-                        if self._rebind_at is not None:
-                            self._drop()
-                            break
                 elif self._sock is None:
                     time.sleep(max(min(wait, 0.005), 0.0))
                 now = time.monotonic()
                 self._flush(now)
-                if self._rebind_at is not None and now >= self._rebind_at and self._sock is None:
+                if self._drop_at is not None and now >= self._drop_at:
+                    self._drop_at = None
+                    self._drop()
+                if self._rebind_at is not None and self._drop_at is None and now >= self._rebind_at and self._sock is None:
                     try:
                         self._bind(self.address)
                         self._rebind_at = None

@@ -85,14 +85,16 @@ def test_when_a_reply_has_nan_expect_it_rejected_then_deactivation(cable_loopbac
         env.step(td)
 
 
-def test_when_the_connection_drops_expect_reads_retried_and_the_episode_to_go_on(cable_loopback_env, cable_server):
+def test_when_the_connection_drops_expect_reads_retried_and_the_episode_to_go_on(cable_loopback_env, cable_server,
+                                                                                 caplog):
     env = cable_loopback_env(control_hz=20.0, timeout_s=0.1, read_retries=8)
     td = env.reset()
     loopback_request(cable_server.address, {"op": "fault", "drop_s": 0.15})  # the server closes its socket
-    for _ in range(3):
+    for _ in range(4):
         td["action"] = torch.tensor([0.01, 0.0])
         td = env.step_mdp(env.step(td))
     assert env.active and torch.isfinite(td["observation"]).all()
+    assert any("failed (attempt" in r.getMessage() for r in caplog.records)  # the drop was felt, and ridden out
 
 
 def test_when_a_command_has_nan_expect_the_server_to_reject_it_and_hold_the_robot(cable_server):
