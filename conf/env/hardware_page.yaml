@@ -25,6 +25,6 @@ world:
   move_s: 2.0
 limits:
   max_joint_speed_rad_per_s: 3.0     # the sim's rate clip
-  max_joint_accel_rad_per_s2: 200.0
+  max_joint_accel_rad_per_s2: 100.0  # the §2.4.3 demonstrations need < 25 rad/s^2
   watchdog_s: 0.1
 read_retries: 2

@@ -84,7 +84,7 @@ class PageLimits:
     joint_low_rad: list[float] = field(default_factory=lambda: list(_PAGE_LOW))
     joint_high_rad: list[float] = field(default_factory=lambda: list(_PAGE_HIGH))
     max_joint_speed_rad_per_s: float = 3.0
-    max_joint_accel_rad_per_s2: float = 200.0  # the §2.4.3 demonstrations need < 60 (tests/hardware)
+    max_joint_accel_rad_per_s2: float = 100.0  # the §2.4.3 demonstrations need < 25 (tests/hardware/test_safety.py)
     watchdog_s: float = 0.1
 
     def __post_init__(self) -> None:

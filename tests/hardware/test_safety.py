@@ -147,7 +147,7 @@ def test_when_position_targets_leave_the_joint_box_or_jump_expect_clamp_and_flag
     assert np.all(out.command <= np.array(lim.joint_high_rad) + 1e-12)
     layer.reset(np.zeros(3))
     out = layer.filter(np.array([0.5, 0.0, 0.0]), np.zeros(3))  # 50 rad/s asked for
-    assert out.flags["clipped"] and out.command[0] == pytest.approx(min(3.0 * 0.01, 200.0 * 0.01 ** 2))
+    assert out.flags["clipped"] and out.command[0] == pytest.approx(min(3.0 * 0.01, 100.0 * 0.01 ** 2))
     assert out.flags["accel_limited"]
 
 
@@ -168,3 +168,24 @@ def test_when_the_policy_stops_feeding_the_watchdog_expect_the_robot_stopped_onc
         assert len(stops) == 1
     finally:
         dog.close()
+
+
+@pytest.mark.parametrize("page", ["small", "large"])
+def test_the_flip_demonstrations_pass_the_default_page_limits_untouched(page):
+    """The DMP / demonstration policies must run on the robot unchanged: the §2.4.3 families, played at 100 Hz
+    as TrajectoryPolicy plays them, raise no safety flag (measured: <= 1.5 rad/s, <= 25 rad/s^2)."""
+    from tactrl.envs import PageWorldParams
+    from tactrl.primitives import FAMILIES, FlipGeometry, TrajectoryCommand, make_demonstrations
+
+    w = PageWorldParams(page=page)
+    geom = FlipGeometry(w.spine_yz_m, w.page_width_m, w.grasp_inset_m)
+    layer = SafetyLayer.for_page(PageLimits(), step_s=0.01)
+    for fam in FAMILIES:
+        for demo in make_demonstrations(fam, 5, geom, w.arm, seed=1):
+            cmd = TrajectoryCommand(demo.t_s, demo.joints)
+            q = cmd(torch.arange(0, demo.t_s[-1], 0.01, dtype=torch.float64)[:, None]).double().numpy()
+            layer.reset(q[0])
+            for target in q[1:]:
+                out = layer.filter(target, target)
+                assert not any(out.flags.values()), (fam, out.flags)
+                assert np.allclose(out.command, target)
