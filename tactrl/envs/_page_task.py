@@ -18,7 +18,7 @@ import torch
 from torchrl.data import Bounded, Composite, TensorSpec, Unbounded
 
 from ..sensors import BioTacModel
-from ._task import F32, done_spec, episode_flags, f32, flag_spec, flags_out, meta_spec, reward_spec, time_out, time_spec
+from ._task import F32, done_spec, f32, finish_output, flag_spec, flags_out, meta_spec, reward_spec, time_out, time_spec
 
 FINGERS = ("top", "bottom")  # named by where they are at home (above / below the page)
 JOINTS = ("J2", "J4", "J6")
@@ -102,8 +102,4 @@ def page_observation(
         "time": time_out(time_s, wall_s, jitter_s),
         "meta": {"episode_seed": torch.tensor([int(episode_seed)], dtype=torch.int64)},
     }
-    if state:
-        out["state"] = {k: f32(np.reshape(v, (-1,))) for k, v in state.items()}
-    if pixels is not None:
-        out["pixels"] = torch.from_numpy(np.ascontiguousarray(pixels))
-    return episode_flags(out, reset, truncated)
+    return finish_output(out, state, pixels, reset, truncated)

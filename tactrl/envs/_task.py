@@ -66,5 +66,15 @@ def episode_flags(out: dict, reset: bool, truncated: bool) -> dict:
     return out
 
 
+def finish_output(out: dict, state: Mapping | None, pixels: np.ndarray | None, reset: bool, truncated: bool) -> dict:
+    """Add the privileged ``state`` (scalars become ``[1]``; none: no ``"state"`` entry), ``pixels`` and the
+    episode flags to a task's output dict."""
+    if state:
+        out["state"] = {k: f32(np.reshape(v, (-1,))) for k, v in state.items()}
+    if pixels is not None:
+        out["pixels"] = torch.from_numpy(np.ascontiguousarray(pixels))
+    return episode_flags(out, reset, truncated)
+
+
 def f32(value) -> torch.Tensor:
     return torch.as_tensor(np.asarray(value, dtype=np.float32))

@@ -53,7 +53,43 @@ class TactileFrame:
     seq: int = -1  # the device's frame counter, where it has one (-1: unknown)
 
 
-class RobotDriver(abc.ABC):
+class _Device(abc.ABC):
+    """Connect / close / context manager shared by robot and tactile drivers."""
+
+    def __init__(self) -> None:
+        self._connected = False
+
+    def connect(self):
+        if not self._connected:
+            self._connect()
+            self._connected = True
+        return self
+
+    def close(self) -> None:
+        if self._connected:
+            self._connected = False
+            self._close()
+
+    @property
+    def connected(self) -> bool:
+        return self._connected
+
+    def __enter__(self):
+        return self.connect()
+
+    def __exit__(self, *exc: Any) -> None:
+        self.close()
+
+    @abc.abstractmethod
+    def _connect(self) -> None:
+        """Open the link to the device."""
+
+    @abc.abstractmethod
+    def _close(self) -> None:
+        """Release it."""
+
+
+class RobotDriver(_Device):
     """One robot arm, as the safety layer and :class:`~tactrl.hardware.HardwareEnv` see it.
 
     Implement :meth:`_connect`, :meth:`_close`, :meth:`read_state`, :meth:`_send`, :meth:`stop` and
@@ -71,44 +107,18 @@ class RobotDriver(abc.ABC):
     state_keys: dict[str, tuple[int, ...]] = {}
 
     def __init__(self) -> None:
-        self._connected = False
+        super().__init__()
         self._estopped = False
 
-    # ------------------------------------------------------------------ lifecycle
-    def connect(self) -> "RobotDriver":
-        if not self._connected:
-            self._connect()
-            self._connected = True
-        return self
-
-    def close(self) -> None:
-        if self._connected:
-            self._connected = False
-            self._close()
-
-    @property
-    def connected(self) -> bool:
-        return self._connected
-
-    def __enter__(self) -> "RobotDriver":
-        return self.connect()
-
     def __exit__(self, *exc: Any) -> None:
+        """Stop the arm (also on an exception), then close the link."""
         try:
             if self._connected:
                 self.stop()
         finally:
             self.close()
 
-    # ------------------------------------------------------------------ to implement
-    @abc.abstractmethod
-    def _connect(self) -> None:
-        """Open the link to the arm (and learn ``dim``, ``mode``, ``state_keys`` if the arm tells them)."""
-
-    @abc.abstractmethod
-    def _close(self) -> None:
-        """Release the link (the arm was stopped before, where it was connected)."""
-
+    # ------------------------------------------------------------------ to implement (and _connect, _close)
     @abc.abstractmethod
     def read_state(self) -> RobotState:
         """Read the arm now. Raise :class:`~tactrl.hardware.DriverError` (or a subclass) when it fails."""
@@ -147,7 +157,7 @@ class RobotDriver(abc.ABC):
         return self._estopped
 
 
-class TactileDriver(abc.ABC):
+class TactileDriver(_Device):
     """One tactile sensor. Implement :meth:`_connect`, :meth:`_close`, :meth:`read` and set :attr:`keys`.
 
     Attributes:
@@ -155,38 +165,6 @@ class TactileDriver(abc.ABC):
     """
 
     keys: dict[str, tuple[tuple[int, ...], Any]] = {}
-
-    def __init__(self) -> None:
-        self._connected = False
-
-    def connect(self) -> "TactileDriver":
-        if not self._connected:
-            self._connect()
-            self._connected = True
-        return self
-
-    def close(self) -> None:
-        if self._connected:
-            self._connected = False
-            self._close()
-
-    @property
-    def connected(self) -> bool:
-        return self._connected
-
-    def __enter__(self) -> "TactileDriver":
-        return self.connect()
-
-    def __exit__(self, *exc: Any) -> None:
-        self.close()
-
-    @abc.abstractmethod
-    def _connect(self) -> None:
-        """Open the device."""
-
-    @abc.abstractmethod
-    def _close(self) -> None:
-        """Release the device."""
 
     @abc.abstractmethod
     def read(self) -> TactileFrame:
