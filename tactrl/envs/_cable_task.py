@@ -55,10 +55,10 @@ def cable_specs(
         tactile[k] = spec
     safety = Composite(applied_action=Bounded(low=-vmax, high=vmax, shape=(2,), dtype=F32),
                        **{f: flag_spec() for f in safety_flags})
-    obs = Composite(observation=Unbounded(shape=(2 * m,), dtype=F32), tactile=tactile, safety=safety,
-                    time=time_spec(wall_time), meta=meta_spec())
+    obs = Composite(observation=Unbounded(shape=(2 * m,), dtype=F32), tactile=tactile)
     if state_keys:
         obs["state"] = Composite({k: Unbounded(shape=tuple(s), dtype=F32) for k, s in state_keys.items()})
+    obs.update(Composite(safety=safety, time=time_spec(wall_time), meta=meta_spec()))
     if pixels_hw is not None:
         obs["pixels"] = Bounded(low=0, high=255, shape=(int(pixels_hw[0]), int(pixels_hw[1]), 3), dtype=torch.uint8)
     return {"observation": obs, "action": Bounded(low=-vmax, high=vmax, shape=(2,), dtype=F32),
@@ -98,6 +98,7 @@ def cable_observation(
     out = {
         "observation": markers.reshape(-1),
         "tactile": tactile,
+        "state": None,  # filled (or dropped) by finish_output: the keys keep the sim's order
         "safety": {"applied_action": f32(applied_action), **flags_out(flags, safety_flags)},
         "time": time_out(time_s, wall_s, jitter_s),
         "meta": {"episode_seed": torch.tensor([int(episode_seed)], dtype=torch.int64)},

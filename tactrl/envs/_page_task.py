@@ -56,13 +56,15 @@ def page_specs(
     obs = Composite(
         tactile=Composite({k: counts(s) for k, s in PAGE_TACTILE_KEYS.items()}),
         joints=Composite(pos=Unbounded(shape=(3,), dtype=F32), vel=Unbounded(shape=(3,), dtype=F32)),
+    )
+    if state_keys:
+        obs["state"] = Composite({k: Unbounded(shape=tuple(s), dtype=F32) for k, s in state_keys.items()})
+    obs.update(Composite(
         safety=Composite(applied_action=Bounded(low=lim[:, 0], high=lim[:, 1], shape=(3,), dtype=F32),
                          **{f: flag_spec() for f in safety_flags}),
         time=time_spec(wall_time),
         meta=meta_spec(),
-    )
-    if state_keys:
-        obs["state"] = Composite({k: Unbounded(shape=tuple(s), dtype=F32) for k, s in state_keys.items()})
+    ))
     if pixels_hw is not None:
         obs["pixels"] = Bounded(low=0, high=255, shape=(int(pixels_hw[0]), int(pixels_hw[1]), 3), dtype=torch.uint8)
     return {"observation": obs, "action": Bounded(low=lim[:, 0], high=lim[:, 1], shape=(3,), dtype=F32),
@@ -98,6 +100,7 @@ def page_observation(
     out = {
         "tactile": {k: f32(tactile[k]) for k in PAGE_TACTILE_KEYS},
         "joints": {"pos": f32(joint_pos), "vel": f32(joint_vel)},
+        "state": None,  # filled (or dropped) by finish_output: the keys keep the sim's order
         "safety": {"applied_action": f32(applied_action), **flags_out(flags, safety_flags)},
         "time": time_out(time_s, wall_s, jitter_s),
         "meta": {"episode_seed": torch.tensor([int(episode_seed)], dtype=torch.int64)},

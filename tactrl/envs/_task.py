@@ -71,6 +71,8 @@ def finish_output(out: dict, state: Mapping | None, pixels: np.ndarray | None, r
     episode flags to a task's output dict."""
     if state:
         out["state"] = {k: f32(np.reshape(v, (-1,))) for k, v in state.items()}
+    else:
+        out.pop("state", None)
     if pixels is not None:
         out["pixels"] = torch.from_numpy(np.ascontiguousarray(pixels))
     return episode_flags(out, reset, truncated)
