@@ -17,10 +17,10 @@ import mujoco
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from ..sensors import GelSightModel, GelSightParams, coulomb_slip
+from ._cable_task import cable_observation, cable_specs
 from ._seeding import EpisodeSeeder
 from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
 from ._validation import check_action, coerce_params
@@ -194,33 +194,12 @@ class CableEnv(MjEnvCommon, EnvBase):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
-        m = self.sensor.num_markers
-        f32, f64 = torch.float32, torch.float64
-        vmax = float(self.world.max_speed_m_per_s)
-        flag = lambda: Binary(n=1, shape=(1,), dtype=torch.bool)  # noqa: E731
-        obs = Composite(
-            observation=Unbounded(shape=(2 * m,), dtype=f32),
-            tactile=Composite(markers=Unbounded(shape=(m, 2), dtype=f32)),
-            state=Composite(
-                cable_length=Unbounded(shape=(1,), dtype=f32),
-                cable_angle=Unbounded(shape=(1,), dtype=f32),
-                cable_tension=Unbounded(shape=(1,), dtype=f32),
-                gripper_xy=Unbounded(shape=(2,), dtype=f32),
-            ),
-            safety=Composite(
-                applied_action=Bounded(low=-vmax, high=vmax, shape=(2,), dtype=f32),
-                projected=flag(), clipped=flag(), slipped=flag(), unstable=flag(),
-            ),
-            time=Composite(sim=Unbounded(shape=(1,), dtype=f64)),
-            meta=Composite(episode_seed=Unbounded(shape=(1,), dtype=torch.int64)),
-        )
-        if self.from_pixels:
-            obs["pixels"] = Bounded(low=0, high=255, shape=(self.world.render_height, self.world.render_width, 3),
-                                    dtype=torch.uint8)
-        self.observation_spec = obs
-        self.action_spec = Bounded(low=-vmax, high=vmax, shape=(2,), dtype=f32)
-        self.reward_spec = Unbounded(shape=(1,), dtype=f32)
-        self.full_done_spec = Composite(done=flag(), terminated=flag(), truncated=flag())
+        pixels = (self.world.render_height, self.world.render_width) if self.from_pixels else None
+        specs = cable_specs(self.sensor.num_markers, self.world.max_speed_m_per_s, pixels_hw=pixels)
+        self.observation_spec = specs["observation"]
+        self.action_spec = specs["action"]
+        self.reward_spec = specs["reward"]
+        self.full_done_spec = specs["done"]
 
     # ------------------------------------------------------------------ physics helpers
     def _set_grasp(self, xy: np.ndarray) -> None:
@@ -351,29 +330,12 @@ class CableEnv(MjEnvCommon, EnvBase):
             markers = self.tactile_frame()
             self._last_markers = markers
         length, angle, tension = self.cable_state() if not unstable[0] else (math.nan,) * 3
-        markers_t = torch.as_tensor(markers, dtype=torch.float32)
-        out = {
-            "observation": markers_t.reshape(-1),
-            "tactile": {"markers": markers_t},
-            "state": {
-                "cable_length": torch.tensor([length], dtype=torch.float32),
-                "cable_angle": torch.tensor([angle], dtype=torch.float32),
-                "cable_tension": torch.tensor([tension], dtype=torch.float32),
-                "gripper_xy": torch.as_tensor(self._grasp, dtype=torch.float32),
-            },
-            "safety": {
-                "applied_action": torch.as_tensor(applied, dtype=torch.float32),
-                "projected": torch.as_tensor(projected),
-                "clipped": torch.as_tensor(clipped),
-                "slipped": torch.as_tensor(slipped),
-                "unstable": torch.as_tensor(unstable),
-            },
-            "time": {"sim": torch.tensor([self._data.time - self._t0], dtype=torch.float64)},
-            "meta": {"episode_seed": torch.tensor([self._episode_seed], dtype=torch.int64)},
-        }
-        if self.from_pixels:
-            out["pixels"] = torch.from_numpy(self.render())
-        self._episode_flags(out, reset, bool(unstable[0]) or self._steps >= int(self.world.episode_steps))
+        out = cable_observation(
+            markers, applied, {"projected": projected, "clipped": clipped, "slipped": slipped, "unstable": unstable},
+            self._data.time - self._t0, self._episode_seed,
+            {"cable_length": length, "cable_angle": angle, "cable_tension": tension, "gripper_xy": self._grasp},
+            reset=reset, truncated=bool(unstable[0]) or self._steps >= int(self.world.episode_steps),
+            pixels=self.render() if self.from_pixels else None)
         return TensorDict(out, batch_size=[], device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

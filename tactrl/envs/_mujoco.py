@@ -137,11 +137,6 @@ class MjEnvCommon:
     @staticmethod
     def _episode_flags(out: dict, reset: bool, truncated: bool) -> dict:
         """Add ``reward`` (zero: the worlds define no task reward), ``terminated``, ``truncated``, ``done``."""
-        import torch
+        from ._task import episode_flags
 
-        if not reset:
-            out["reward"] = torch.zeros(1, dtype=torch.float32)
-        out["terminated"] = torch.zeros(1, dtype=torch.bool)
-        out["truncated"] = torch.tensor([bool(truncated) and not reset])
-        out["done"] = out["truncated"].clone()
-        return out
+        return episode_flags(out, reset, truncated)

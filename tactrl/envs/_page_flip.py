@@ -17,20 +17,18 @@ import mujoco
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from ..primitives import FlipGeometry, PlanarArm
 from ..sensors import BioTacModel, BioTacParams, FingertipContacts
 from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
+from ._page_task import FINGERS, JOINTS, page_observation, page_specs
 from ._seeding import EpisodeSeeder
 from ._page_world import PageWorldParams, page_flip_mjcf, page_flip_scene
 from ._validation import check_action, coerce_params
 
 log = logging.getLogger(__name__)
 
-FINGERS = ("top", "bottom")  # named by where they are at home (above / below the page)
-JOINTS = ("J2", "J4", "J6")
 
 
 def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
@@ -175,30 +173,12 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
-        f32, f64 = torch.float32, torch.float64
-        lim = torch.as_tensor(self.joint_limits, dtype=f32)
-        flag = lambda: Binary(n=1, shape=(1,), dtype=torch.bool)  # noqa: E731
-        nf, ne, na = len(FINGERS), BioTacModel.num_electrodes, BioTacModel.pac_samples
-        counts = lambda *shape: Bounded(low=0.0, high=4095.0, shape=shape, dtype=f32)  # noqa: E731
-        obs = Composite(
-            tactile=Composite(pdc=counts(nf), pac=counts(nf, na), electrodes=counts(nf, ne), tdc=counts(nf),
-                              tac=counts(nf)),
-            joints=Composite(pos=Unbounded(shape=(3,), dtype=f32), vel=Unbounded(shape=(3,), dtype=f32)),
-            state=Composite(binder_markers=Unbounded(shape=(3,), dtype=f32),
-                            page_angle=Unbounded(shape=(1,), dtype=f32),
-                            pinch_pos=Unbounded(shape=(3,), dtype=f32)),
-            safety=Composite(applied_action=Bounded(low=lim[:, 0], high=lim[:, 1], shape=(3,), dtype=f32),
-                             clipped=flag(), unstable=flag()),
-            time=Composite(sim=Unbounded(shape=(1,), dtype=f64)),
-            meta=Composite(episode_seed=Unbounded(shape=(1,), dtype=torch.int64)),
-        )
-        if self.from_pixels:
-            obs["pixels"] = Bounded(low=0, high=255, shape=(self.world.render_height, self.world.render_width, 3),
-                                    dtype=torch.uint8)
-        self.observation_spec = obs
-        self.action_spec = Bounded(low=lim[:, 0], high=lim[:, 1], shape=(3,), dtype=f32)
-        self.reward_spec = Unbounded(shape=(1,), dtype=f32)
-        self.full_done_spec = Composite(done=flag(), terminated=flag(), truncated=flag())
+        pixels = (self.world.render_height, self.world.render_width) if self.from_pixels else None
+        specs = page_specs(self.joint_limits, pixels_hw=pixels)
+        self.observation_spec = specs["observation"]
+        self.action_spec = specs["action"]
+        self.reward_spec = specs["reward"]
+        self.full_done_spec = specs["done"]
 
     # ------------------------------------------------------------------ sensing
     def _contacts(self) -> FingertipContacts:
@@ -340,7 +320,6 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
 
     def _observation(self, reading, applied: np.ndarray, clipped, unstable, reset: bool = False) -> TensorDict:
         d = self._data
-        f32 = torch.float32
         if reading is None:  # unstable: never hand out garbage, repeat the last valid reading
             tactile = self._last_tactile
             angle, markers, pinch = math.nan, np.full(3, math.nan), np.full(3, math.nan)
@@ -351,20 +330,11 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
             self._last_tactile = tactile
             angle, markers, pinch = self.page_angle(), self.binder_markers(), self.pinch_pose()
             qpos, qvel = d.qpos[self._qadr], d.qvel[self._dadr]
-        out = {
-            "tactile": {k: torch.as_tensor(v, dtype=f32) for k, v in tactile.items()},
-            "joints": {"pos": torch.as_tensor(qpos, dtype=f32), "vel": torch.as_tensor(qvel, dtype=f32)},
-            "state": {"binder_markers": torch.as_tensor(markers, dtype=f32),
-                      "page_angle": torch.tensor([angle], dtype=f32),
-                      "pinch_pos": torch.as_tensor(pinch, dtype=f32)},
-            "safety": {"applied_action": torch.as_tensor(applied, dtype=f32), "clipped": torch.as_tensor(clipped),
-                       "unstable": torch.as_tensor(unstable)},
-            "time": {"sim": torch.tensor([d.time - self._t0], dtype=torch.float64)},
-            "meta": {"episode_seed": torch.tensor([self._episode_seed], dtype=torch.int64)},
-        }
-        if self.from_pixels:
-            out["pixels"] = torch.from_numpy(self.render())
-        self._episode_flags(out, reset, bool(unstable[0]) or self._steps >= int(self.world.episode_steps))
+        out = page_observation(
+            tactile, qpos, qvel, applied, {"clipped": clipped, "unstable": unstable}, d.time - self._t0,
+            self._episode_seed, {"binder_markers": markers, "page_angle": angle, "pinch_pos": pinch},
+            reset=reset, truncated=bool(unstable[0]) or self._steps >= int(self.world.episode_steps),
+            pixels=self.render() if self.from_pixels else None)
         return TensorDict(out, batch_size=[], device=self.device)
 
     def mjcf_attachments(self) -> list[tuple[str, bytes, str]]:
