@@ -209,8 +209,7 @@ class RayCollectConfig:
     (torchrl's RayCollector), one env each; ``address`` null starts a local Ray instance."""
 
     address: str | None = None  # a running cluster (ray://... or auto); null: a local instance
-    num_cpus_per_worker: float = 1.0
-    init_timeout_s: float = 120.0
+    num_cpus_per_worker: float = 1.0  # Ray CPUs reserved per worker (its env and policy)
 
 
 _REGISTERED = False

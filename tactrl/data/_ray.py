@@ -47,6 +47,9 @@ def check_collect_backend(cfg: DictConfig) -> str:
         raise ValueError(f"collect.num_envs={c.num_envs} with env={target}: one robot runs one env "
                          "(collect.num_envs=1)")
     if backend == "ray":
+        cpus = float(c.ray.num_cpus_per_worker)
+        if not cpus > 0:
+            raise ValueError(f"collect.ray.num_cpus_per_worker must be > 0, got {cpus}")
         require_ray()
     return backend
 
