@@ -332,11 +332,9 @@ class HardwareEnv(EnvBase):
         def send() -> np.ndarray:
             return self.robot.send(command)
 
-        try:
-            sent = self._retry("sending the command", send)
-        finally:
-            if self.watchdog is not None:
-                self.watchdog.feed()
+        sent = self._retry("sending the command", send)
+        if self.watchdog is not None:  # a command reached the robot: fresh until watchdog_s from now
+            self.watchdog.feed()
         return sent
 
     # ------------------------------------------------------------------ EnvBase
