@@ -114,8 +114,12 @@ def test_when_the_client_stops_sending_expect_the_servers_watchdog_to_stop_its_r
         assert stats(cable_server)["moving"]
         time.sleep(0.35)  # > 0.1 s watchdog + ticks
         s = stats(cable_server)
-        assert s["watchdog_stops"] == before + 1 and not s["moving"]
-        assert np.allclose(robot.read_state().velocity, 0.0)
+        assert s["watchdog_stops"] == before + 1 and not s["moving"] and s["command"] == []
+        # the arm comes to rest (the cable world's executed motion rings a little): a 3 cm/s motion would
+        # cover 12 mm in 0.4 s
+        p0 = robot.read_state().position
+        time.sleep(0.4)
+        assert np.linalg.norm(robot.read_state().position - p0) < 0.003
 
 
 def test_when_no_server_answers_expect_an_error_naming_the_address():
