@@ -1,15 +1,18 @@
-"""TorchRL environments over tactrl's MuJoCo worlds; each task's specs and observation assembly are defined
-once (``_cable_task``, ``_page_task``) and shared with :class:`tactrl.hardware.HardwareEnv`."""
+"""TorchRL environments over tactrl's MuJoCo worlds. Each task's specs and observation frame are defined once
+(``cable_specs`` / ``cable_frame``, ``page_specs`` / ``page_frame``) and turned into outputs by one mechanism
+(``observation_leaves``, ``step_output``), shared with :class:`tactrl.hardware.HardwareEnv`."""
 
 from ._cable import CableEnv, CableWorldParams, default_cable_scene
-from ._cable_task import CABLE_SAFETY_FLAGS, CABLE_STATE_KEYS, cable_observation, cable_specs
+from ._cable_task import CABLE_SAFETY_FLAGS, CABLE_STATE_KEYS, cable_frame, cable_specs
 from ._page_flip import PageFlipEnv
+from ._page_pool import PageFlipRolloutPool
 from ._page_task import (
-    PAGE_SAFETY_FLAGS, PAGE_STATE_KEYS, PAGE_TACTILE_KEYS, page_observation, page_specs,
+    PAGE_SAFETY_FLAGS, PAGE_STATE_KEYS, PAGE_TACTILE_KEYS, page_frame, page_specs,
 )
 from ._page_world import PAGE_WIDTHS_M, PageWorldParams, default_page_scene, page_flip_mjcf
 from ._mujoco import InstabilityMonitor, OffscreenRenderer, load_model
 from ._seeding import EpisodeSeeder, episode_seed
+from ._task import observation_leaves, step_output
 from ._validation import check_action, coerce_params
 from ._workspace import PolarWorkspace
 
@@ -26,9 +29,10 @@ __all__ = [
     "PAGE_TACTILE_KEYS",
     "PAGE_WIDTHS_M",
     "PageFlipEnv",
+    "PageFlipRolloutPool",
     "PageWorldParams",
     "PolarWorkspace",
-    "cable_observation",
+    "cable_frame",
     "cable_specs",
     "check_action",
     "coerce_params",
@@ -36,7 +40,9 @@ __all__ = [
     "default_page_scene",
     "episode_seed",
     "load_model",
+    "observation_leaves",
     "page_flip_mjcf",
-    "page_observation",
+    "page_frame",
     "page_specs",
+    "step_output",
 ]

@@ -37,7 +37,8 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs import EnvBase
 
 from ..sensors import GelSightModel, GelSightParams, coulomb_slip
-from ._cable_task import cable_observation, cable_specs
+from ._cable_task import cable_frame, cable_specs
+from ._task import observation_leaves, step_output
 from ._seeding import EpisodeSeeder
 from ._motion import ArmTracking, ArmTrackingParams
 from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
@@ -300,6 +301,7 @@ class CableEnv(MjEnvCommon, EnvBase):
         self.action_spec = specs["action"]
         self.reward_spec = specs["reward"]
         self.full_done_spec = specs["done"]
+        self._leaves = observation_leaves(self.observation_spec)
 
     # ------------------------------------------------------------------ physics helpers
     def _set_grasp(self, xy: np.ndarray) -> None:
@@ -515,13 +517,14 @@ class CableEnv(MjEnvCommon, EnvBase):
             markers = self.tactile_frame()
             self._last_markers = markers
         length, angle, tension = self.cable_state() if not unstable[0] else (math.nan,) * 3
-        out = cable_observation(
+        frame = cable_frame(
             markers, applied, {"projected": projected, "clipped": clipped, "slipped": slipped, "unstable": unstable},
             self._data.time - self._t0, self._episode_seed,
             {"cable_length": length, "cable_angle": angle, "cable_tension": tension, "gripper_xy": self._grasp},
-            reset=reset, truncated=bool(unstable[0]) or self._steps >= int(self.world.episode_steps),
             pixels=self.render() if self.from_pixels else None)
-        return TensorDict(out, batch_size=[], device=self.device)
+        return step_output(frame, self._leaves, reset=reset,
+                           truncated=bool(unstable[0]) or self._steps >= int(self.world.episode_steps),
+                           device=self.device)
 
     def _executed_path(self, command: np.ndarray) -> tuple[np.ndarray, bool, bool]:
         """Where the gripper goes this step ``[interp_chunks, 2]`` (m), and whether the workspace / speed bound cut it.

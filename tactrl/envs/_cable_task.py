@@ -1,6 +1,6 @@
 """The elastic-cable task's interface (dissertation §3.4.1–3.4.2), defined once for its sim env
 (:class:`~tactrl.envs.CableEnv`) and its hardware env (:class:`~tactrl.hardware.HardwareEnv`, task ``cable``):
-the specs and the assembly of one step's output from plain arrays.
+the specs, and one observation frame from plain arrays (turned into outputs by :mod:`tactrl.envs._task`).
 
 Legend: o_t -> ``"observation"`` ``[260]`` (the marker field flattened, mm), ``("tactile","markers")``
 ``[130, 2]`` (mm), u_t -> ``"action"`` ``[2]`` (planar gripper velocity, m/s, bounded by ``max_speed``),
@@ -10,15 +10,16 @@ d -> ``("state","cable_length")`` (m), alpha -> ``("state","cable_angle")`` (rad
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from typing import Any
 
 import numpy as np
-import torch
 from torchrl.data import Bounded, Composite, TensorSpec, Unbounded
 
-from ._task import F32, done_spec, f32, finish_output, flag_spec, flags_out, meta_spec, reward_spec, time_out, time_spec
+from ._task import F32, Frame, frame_tail, state_spec, task_spec_tail, task_specs
 
-# privileged ground truth ("state", k) -> shape; a hardware env carries the ones its drivers provide
+# privileged ground truth ("state", k) -> shape, in the sim env's order; a hardware env carries the ones its
+# drivers provide
 CABLE_STATE_KEYS: dict[str, tuple[int, ...]] = {
     "cable_length": (1,), "cable_angle": (1,), "cable_tension": (1,), "gripper_xy": (2,),
 }
@@ -29,19 +30,20 @@ CABLE_ACTION_DIM = 2
 def cable_specs(
     num_markers: int,
     max_speed_m_per_s: float,
-    state_keys: Mapping[str, tuple[int, ...]] | None = None,
-    safety_flags: tuple[str, ...] = CABLE_SAFETY_FLAGS,
+    state_keys: Mapping[str, Sequence[int]] | None = None,
+    safety_flags: Sequence[str] = CABLE_SAFETY_FLAGS,
     wall_time: bool = False,
     pixels_hw: tuple[int, int] | None = None,
     tactile_extra: Mapping[str, TensorSpec] | None = None,
 ) -> dict[str, TensorSpec]:
-    """``{"observation": ..., "action": ..., "reward": ..., "done": ...}`` specs of the cable task.
+    """``{"observation": ..., "action": ..., "reward": ..., "done": ...}`` specs of the cable task (unbatched).
 
     Args:
         num_markers: M (130 for the 10 x 13 grid); ``"observation"`` is ``[2M]``.
         max_speed_m_per_s: bound of ``"action"`` and ``("safety","applied_action")``.
-        state_keys: the privileged ``("state", k)`` keys present (default: all of :data:`CABLE_STATE_KEYS`;
-            ``{}``: none, and no ``"state"`` entry at all).
+        state_keys: the privileged ``("state", k)`` keys present, name -> shape (default: all of
+            :data:`CABLE_STATE_KEYS`; ``{}``: none, and no ``"state"`` entry at all). Known keys keep the sim's
+            order and shapes.
         safety_flags: the ``("safety", flag)`` ``[1]`` bool flags (the sim's four, plus any a hardware env adds).
         wall_time: add ``("time","wall")`` and ``("time","jitter")`` (hardware).
         pixels_hw: add ``"pixels"`` ``[H, W, 3]`` uint8.
@@ -49,58 +51,47 @@ def cable_specs(
     """
     m = int(num_markers)
     vmax = float(max_speed_m_per_s)
-    state_keys = CABLE_STATE_KEYS if state_keys is None else state_keys
     tactile = Composite(markers=Unbounded(shape=(m, 2), dtype=F32))
     for k, spec in (tactile_extra or {}).items():
         tactile[k] = spec
-    safety = Composite(applied_action=Bounded(low=-vmax, high=vmax, shape=(2,), dtype=F32),
-                       **{f: flag_spec() for f in safety_flags})
     obs = Composite(observation=Unbounded(shape=(2 * m,), dtype=F32), tactile=tactile)
+    state_keys = CABLE_STATE_KEYS if state_keys is None else state_keys
     if state_keys:
-        obs["state"] = Composite({k: Unbounded(shape=tuple(s), dtype=F32) for k, s in state_keys.items()})
-    obs.update(Composite(safety=safety, time=time_spec(wall_time), meta=meta_spec()))
-    if pixels_hw is not None:
-        obs["pixels"] = Bounded(low=0, high=255, shape=(int(pixels_hw[0]), int(pixels_hw[1]), 3), dtype=torch.uint8)
-    return {"observation": obs, "action": Bounded(low=-vmax, high=vmax, shape=(2,), dtype=F32),
-            "reward": reward_spec(), "done": done_spec()}
+        obs["state"] = state_spec(state_keys, CABLE_STATE_KEYS)
+    velocity = lambda: Bounded(low=-vmax, high=vmax, shape=(2,), dtype=F32)  # noqa: E731
+    return task_specs(task_spec_tail(obs, velocity(), safety_flags, wall_time, pixels_hw), velocity())
 
 
-def cable_observation(
+def cable_frame(
     markers_mm: np.ndarray,
     applied_action: np.ndarray,
-    flags: Mapping[str, bool],
+    flags: Mapping[str, Any],
     time_s: float,
     episode_seed: int,
-    state: Mapping[str, np.ndarray | float] | None = None,
+    state: Mapping[str, Any] | None = None,
     *,
-    reset: bool,
-    truncated: bool,
-    safety_flags: tuple[str, ...] = CABLE_SAFETY_FLAGS,
+    safety_flags: Sequence[str] = CABLE_SAFETY_FLAGS,
     wall_s: float | None = None,
     jitter_s: float | None = None,
-    tactile_extra: Mapping[str, np.ndarray | torch.Tensor] | None = None,
+    tactile_extra: Mapping[str, Any] | None = None,
     pixels: np.ndarray | None = None,
-) -> dict:
-    """One step's output of the cable task as a nested dict of tensors (wrap it in a TensorDict).
+) -> Frame:
+    """One observation of the cable task as a frame ``{key tuple: numpy value}`` (see :mod:`tactrl.envs._task`).
 
     Args:
-        markers_mm: ``[M, 2]`` marker displacement from the reference frame (mm).
+        markers_mm: ``[M, 2]`` marker displacement from the reference frame (mm); ``"observation"`` is it flattened.
         applied_action: ``[2]`` the velocity actually executed (m/s).
         flags: ``("safety", name)`` values; names in ``safety_flags`` missing here are False.
         time_s: seconds since the episode started; ``wall_s`` / ``jitter_s`` on hardware.
-        state: privileged values ``{name: value}`` (scalars become ``[1]``); None or empty: no ``"state"``.
-        reset, truncated: the episode flags (``reward`` is added on steps, not on reset).
+        state: privileged values ``{name: value}`` in their spec shapes (scalars fill ``[1]``); keys the spec
+            lacks are ignored.
+        tactile_extra: further ``("tactile", k)`` values (the spec's ``tactile_extra``).
     """
-    markers = f32(markers_mm)
-    tactile = {"markers": markers}
+    markers = np.asarray(markers_mm)
+    frame: Frame = {("observation",): markers.reshape(-1), ("tactile", "markers"): markers}
     for k, v in (tactile_extra or {}).items():
-        tactile[k] = torch.as_tensor(v)
-    out = {
-        "observation": markers.reshape(-1),
-        "tactile": tactile,
-        "state": None,  # filled (or dropped) by finish_output: the keys keep the sim's order
-        "safety": {"applied_action": f32(applied_action), **flags_out(flags, safety_flags)},
-        "time": time_out(time_s, wall_s, jitter_s),
-        "meta": {"episode_seed": torch.tensor([int(episode_seed)], dtype=torch.int64)},
-    }
-    return finish_output(out, state, pixels, reset, truncated)
+        frame[("tactile", k)] = v
+    if state:
+        for k, v in state.items():
+            frame[("state", k)] = v
+    return frame_tail(frame, applied_action, flags, safety_flags, time_s, episode_seed, wall_s, jitter_s, pixels)

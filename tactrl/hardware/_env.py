@@ -22,7 +22,7 @@ import logging
 import math
 import time
 from collections.abc import Mapping, Sequence
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 from typing import Any, Callable, TypeVar
 
 import numpy as np
@@ -33,7 +33,7 @@ from torchrl.envs import EnvBase
 
 from ..envs import (
     CABLE_SAFETY_FLAGS, PAGE_SAFETY_FLAGS, PAGE_TACTILE_KEYS, EpisodeSeeder, PageWorldParams, PolarWorkspace,
-    cable_observation, cable_specs, coerce_params, page_observation, page_specs,
+    cable_frame, cable_specs, coerce_params, observation_leaves, page_frame, page_specs, step_output,
 )
 from . import _signals
 from ._drivers import RobotDriver, RobotState, TactileDriver, TactileFrame
@@ -250,6 +250,7 @@ class HardwareEnv(EnvBase):
         self.action_spec = specs["action"]
         self.reward_spec = specs["reward"]
         self.full_done_spec = specs["done"]
+        self._leaves = observation_leaves(self.observation_spec)
 
     # ------------------------------------------------------------------ faults
     def _check_active(self) -> None:
@@ -302,10 +303,19 @@ class HardwareEnv(EnvBase):
             if pos.shape != (self.robot.dim,) or not (np.isfinite(pos).all() and np.isfinite(vel).all()):
                 raise InvalidReadingError(f"robot state not finite / not [{self.robot.dim}]: position={pos.tolist()}, "
                                           f"velocity={vel.tolist()}", what="state")
-            for k, v in s.extra.items():
+            extra = dict(s.extra)
+            for k, shape in self.robot.state_keys.items():  # declared privileged keys, in their spec shapes
+                if k not in extra:
+                    raise InvalidReadingError(f"robot state lacks extra {k!r} (declared in state_keys)", what=k)
+                v = np.asarray(extra[k], dtype=np.float64)
+                if v.size != math.prod(shape):
+                    raise InvalidReadingError(f"robot state extra {k!r} has {v.size} values; state_keys declares "
+                                              f"shape {list(shape)}", what=k)
+                extra[k] = v.reshape(shape)
+            for k, v in extra.items():
                 if not np.isfinite(np.asarray(v, dtype=np.float64)).all():
                     raise InvalidReadingError(f"robot state extra {k!r} is not finite", what=k)
-            return s
+            return replace(s, extra=extra)
 
         state = self._retry("reading the robot state", read)
         if state.estopped:
@@ -432,19 +442,16 @@ class HardwareEnv(EnvBase):
         truncated = unstable or self._steps >= int(self.world.episode_steps)
         t_sim = self._steps * self.world.step_s
         wall = time.time()
+        st = state.extra  # the declared state_keys, checked and shaped by _read_state
         if self.task == "cable":
-            st = {k: state.extra[k] for k in self.robot.state_keys if k in state.extra}
-            st["gripper_xy"] = state.position
+            st = {**st, "gripper_xy": state.position}
             extra = {k: v for k, v in tactile.items() if k != "markers"}
-            out = cable_observation(tactile["markers"], self._applied, flags, t_sim, self._episode_seed, st,
-                                    reset=reset, truncated=truncated, safety_flags=self._flags, wall_s=wall,
-                                    jitter_s=jitter, tactile_extra=extra)
+            frame = cable_frame(tactile["markers"], self._applied, flags, t_sim, self._episode_seed, st,
+                                safety_flags=self._flags, wall_s=wall, jitter_s=jitter, tactile_extra=extra)
         else:
-            st = {k: state.extra[k] for k in self.robot.state_keys if k in state.extra}
-            out = page_observation(tactile, state.position, state.velocity, self._applied, flags, t_sim,
-                                   self._episode_seed, st, reset=reset, truncated=truncated, safety_flags=self._flags,
-                                   wall_s=wall, jitter_s=jitter)
-        return TensorDict(out, batch_size=[], device=self.device)
+            frame = page_frame(tactile, state.position, state.velocity, self._applied, flags, t_sim,
+                               self._episode_seed, st, safety_flags=self._flags, wall_s=wall, jitter_s=jitter)
+        return step_output(frame, self._leaves, reset=reset, truncated=truncated, device=self.device)
 
     # ------------------------------------------------------------------ lifecycle
     def _close_drivers(self) -> None:

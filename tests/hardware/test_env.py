@@ -52,6 +52,46 @@ def test_page_specs_are_the_sims_plus_wall_time_and_hardware_flags():
         sim.close()
 
 
+def test_page_motion_capture_markers_have_the_sims_shapes_order_and_values():
+    from tactrl.sensors import binder_displacement_mm
+
+    sim = PageFlipEnv(world=PageWorldParams(episode_steps=3))
+    yz = np.array([[0.001, -0.002], [0.0, 0.003], [0.004, 0.0]])
+    # declared out of the sim's order; the fake sends them flattened, as the socket driver does
+    extra = {"pinch_pos": [0.1, 0.2, 0.3], "binder_marker_yz": yz, "binder_markers": np.linalg.norm(yz, axis=1)}
+    robot = FakeRobot("position", 3, start=sim.home_joints, extra=extra)
+    hw = HardwareEnv("page", robot, [FakeBioTac()], world=dict(settle_s=0.0, move_s=0.01, episode_steps=3), seed=0)
+    try:
+        assert list(hw.observation_spec["state"].keys()) == ["binder_markers", "binder_marker_yz", "pinch_pos"]
+        s, h = leaf_specs(sim.observation_spec), leaf_specs(hw.observation_spec)
+        assert all(h[("state", k)] == s[("state", k)] for k in extra)
+        check_env_specs(hw)
+        td = hw.rollout(3)
+        assert td["next", "state", "binder_marker_yz"].shape == (3, 3, 2)
+        assert torch.equal(td["next", "state", "binder_marker_yz"][-1], torch.as_tensor(yz, dtype=torch.float32))
+        assert binder_displacement_mm(td) == 0.0  # markers at rest: no distance travelled
+    finally:
+        hw.close()
+        sim.close()
+
+
+def test_when_a_driver_declares_a_known_state_key_in_another_shape_expect_error_naming_it():
+    robot = FakeRobot("position", 3, start=np.zeros(3), extra={"binder_marker_yz": np.zeros(6)})
+    with pytest.raises(ValueError, match=r"'binder_marker_yz' must have shape \[3, 2\]"):
+        HardwareEnv("page", robot, [FakeBioTac()], world=dict(settle_s=0.0, move_s=0.01))
+    assert not robot.connected  # the drivers are closed again
+
+
+def test_when_a_reading_lacks_a_declared_state_key_expect_retries_then_deactivation(fake_cable_env):
+    robot = FakeRobot(extra={"cable_tension": [1.0]})
+    env = fake_cable_env(robot)
+    robot._extra = {}  # the force sensor went quiet
+    stops = robot.stops
+    with pytest.raises(HardwareReadError, match="cable_tension"):
+        env.reset()
+    assert not env.active and robot.stops == stops + 2  # reset's own stop, then the deactivation's
+
+
 def test_when_no_driver_provides_ground_truth_expect_no_privileged_state_keys(fake_cable_env):
     env = fake_cable_env()
     keys = set(env.observation_spec.keys(True, True))

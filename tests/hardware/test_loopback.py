@@ -225,6 +225,10 @@ def test_page_loopback_runs_at_100_hz_with_the_sims_keys():
             assert (jitter >= 0).all() and torch.isfinite(jitter).all()
             assert (roll["tactile", "pdc"] > 0).all()
             assert roll["truncated"][-1].item()
+            # the served sim's motion-capture markers, in the sim's shape: norms of the y-z displacements
+            yz = roll["state", "binder_marker_yz"]
+            assert yz.shape == (100, 3, 2) and torch.isfinite(yz).all()
+            assert torch.allclose(yz.norm(dim=-1), roll["state", "binder_markers"], atol=1e-6)
         finally:
             env.close()
             sim.close()
