@@ -57,6 +57,10 @@ class RecorderConfig:
     time_key: str = "time/sim"
     exclude: list[str] = field(default_factory=list)  # keys (a/b) not to record
     multirate: dict[str, Any] = field(default_factory=dict)  # key -> {axis, rate_hz}: sub-step samples
+    flush_s: float = 0.2  # close the chunk after a write once this much wall time passed: kill -9 loses <= one 5 Hz step
+    live: bool = False  # also serve the channels to the Foxglove app (WebSocket) while recording
+    live_host: str = "127.0.0.1"  # localhost only by default; 0.0.0.0 serves the network
+    live_port: int = 8765  # Foxglove's default; Foxglove app: Open connection -> ws://localhost:8765
 
 
 @dataclass
@@ -212,6 +216,149 @@ class RayCollectConfig:
     num_cpus_per_worker: float = 1.0  # Ray CPUs reserved per worker (its env and policy)
 
 
+# ---- models ----
+@dataclass
+class RSSMConfig:
+    """``conf/world_model/rssm.yaml``: :class:`tactrl.models.RSSMWorldModel` and its training (§3.3.4.2, §3.4.4)."""
+
+    kind: str = "rssm"
+    obs_dim: int = 260  # §3.4.3: 130 markers x 2
+    action_dim: int = 2  # planar gripper velocity
+    latent_dim: int = 2  # §3.4.3: x_t in R^2
+    belief_dim: int = 8  # §3.4.4: deterministic latent h of size 8
+    hidden_dim: int = 64  # prior/posterior projection width (not given in the text)
+    encoder_cells: list[int] = field(default_factory=lambda: [512, 256, 128])  # as table 3.1; last = embedding
+    decoder_cells: list[int] = field(default_factory=lambda: [128, 256, 512])  # as table 3.2, on [x, h]
+    scale_lb: float = 0.01  # std floor of prior and posterior (raw latent units)
+    free_nats: float = 0.0  # eq. 3.29 has none
+    kl_weight: float = 1.0  # eq. 3.29
+    obs_std: str = "learned"  # "learned" (one std per dimension) or a fixed std, e.g. "1.0"
+    obs_std_init: str = "noise"  # learned std's start: "noise" (estimated sensor noise) or a std, e.g. "1.0"
+    latent_norm: str = "isotropic"  # §3.4.5 normalisation: isotropic | per_dim
+    epochs: int = 26  # §3.4.4: the RSSM was trained for 26 epochs
+    lr: float = 5e-4  # §3.4.4
+    batch_size: int = 32  # 50-step sequences per batch (not given in the text)
+    val_every: int = 2  # §3.4.3-3.4.4: validation every 2 epochs
+    grad_clip: float | None = 100.0  # max gradient norm (Dreamer's value)
+    batches_per_epoch: int | None = None  # None: one pass over the training windows' count
+
+
+@dataclass
+class StaticModelConfig:
+    """``conf/world_model/static.yaml``: :class:`tactrl.models.StaticVAESVGP` and its training (§3.3.4.1, §3.4.3)."""
+
+    kind: str = "static"
+    obs_dim: int = 260  # §3.4.3
+    action_dim: int = 2
+    latent_dim: int = 2  # §3.4.3
+    encoder_cells: list[int] = field(default_factory=lambda: [512, 256, 128])  # table 3.1 (typos read as 260->512->256->128)
+    decoder_cells: list[int] = field(default_factory=lambda: [128, 256, 512])  # table 3.2 (2->128->256->512->260)
+    num_inducing: int = 300  # §3.4.3: 300 inducing points
+    noise_floor: float = 1e-6  # GP noise variance floor (raw latent units^2)
+    obs_std: str = "learned"
+    obs_std_init: str = "noise"
+    latent_norm: str = "isotropic"
+    epochs: int = 30  # §3.4.3
+    lr: float = 5e-4  # §3.4.3: networks
+    lr_gp: float = 1e-3  # §3.4.3: GP hyperparameters
+    batch_size: int = 256  # transition pairs per batch (not given in the text)
+    val_every: int = 2  # §3.4.3
+    grad_clip: float | None = 100.0
+    batches_per_epoch: int | None = None  # None: one pass over the training pairs
+
+
+@dataclass
+class LatentGPConfig:
+    """``conf/latent_gp/svgp.yaml``: :class:`tactrl.models.LatentSVGP` on the world model's latents (§3.3.1.1, §3.4.4)."""
+
+    num_inducing: int = 100  # §3.4.4: 100 inducing points
+    lr: float = 5e-3  # §3.4.4
+    epochs: int = 40  # §3.4.4
+    val_every: int = 2  # §3.4.4
+    batch_size: int = 512  # transitions per batch (not given in the text)
+    predicts_increment: bool = True  # GP output x_{t+1} - x_t (else x_{t+1})
+    noise_floor: float = 1e-6  # noise variance floor, normalised latent units^2
+    stride: int | None = None  # frames between training windows (None: the window, non-overlapping)
+    augmented: bool = True  # train on the world model's latents of the augmented training split
+    batches_per_epoch: int | None = None
+
+
+@dataclass
+class AugmentConfig:
+    """§3.4.2 augmentation of the training split."""
+
+    reverse: bool = True  # add time-reversed copies (actions negated, see tactrl/models/_data.py)
+    noise: bool = True  # add noise-injected copies
+    noise_std_mm: float | None = None  # per-marker noise std; None: estimated from the data
+
+
+@dataclass
+class ModelDataConfig:
+    """Where a world model's data come from, and how they are split and windowed."""
+
+    buffer: str | None = None  # <collect run>/buffer (tactrl.data.load_sequence_buffer)
+    recordings: str | None = None  # <collect run>/recordings (tactrl.record.McapDataset)
+    window: int = 50  # §3.4.2: sequences of 50 datapoints
+    val_fraction: float = 0.2  # §3.4.2: ~40k of ~220k pairs for validation; split by episode
+    split_seed: int = 0  # the split is shared by every seed and model, so comparisons see the same data
+    action_key: str = "action"  # the commanded velocity (safety/applied_action: what was executed)
+    max_episodes: int | None = None  # use only the first N episodes (sized-down runs)
+    val_sequences: int = 1000  # validation windows evaluated every val_every epochs
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+
+@dataclass
+class EvalConfig:
+    """§3.4.5 comparison metric on the validation split."""
+
+    windows: list[int] = field(default_factory=lambda: [30, 40, 50])  # §3.4.5: prediction windows
+    sequences: int = 50_000  # §3.4.5: 50k sequences (all distinct windows if fewer exist)
+    seed: int = 0  # which validation windows; shared by seeds and models
+
+
+@dataclass
+class ModelPlotsConfig:
+    """Plots of a world-model run (figs. 3.5-3.10)."""
+
+    enabled: bool = True
+    fields: int = 9  # marker fields drawn per sequence (fig. 3.6: 1.25 s apart over 10 s)
+    gp_samples: int = 20  # §3.4.3: 20 samples from the GP predictive distribution, shaded
+    trajectories: int = 40  # latent trajectories drawn in the latent-space plot
+
+
+@dataclass
+class TrainWorldModelRecipeConfig:
+    """``conf/train_world_model.yaml`` (and ``conf/compare_world_models.yaml``)."""
+
+    seed: int = 0
+    resume: bool = False  # continue the run in this folder (hydra.run.dir=...) where it stopped
+    threads: int | None = 1  # torch intra-op threads (1: best on a shared 2-core machine; None: torch's default)
+    progress: bool = True
+    data: ModelDataConfig = field(default_factory=ModelDataConfig)
+    world_model: Any = MISSING
+    latent_gp: LatentGPConfig = field(default_factory=LatentGPConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    plots: ModelPlotsConfig = field(default_factory=ModelPlotsConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+
+
+@dataclass
+class TrainLatentGPRecipeConfig:
+    """``conf/train_latent_gp.yaml``: a latent SVGP on a trained world model's latents."""
+
+    checkpoint: str = MISSING  # a train_world_model run folder
+    seed: int = 0
+    resume: bool = False
+    threads: int | None = 1
+    progress: bool = True
+    buffer: str | None = None  # data moved? the world model run's data.buffer otherwise
+    recordings: str | None = None  # or its data.recordings
+    latent_gp: LatentGPConfig = field(default_factory=LatentGPConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
+    plots: ModelPlotsConfig = field(default_factory=ModelPlotsConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+
+
 # ---- search ----
 @dataclass
 class MORESearchConfig:
@@ -245,6 +392,8 @@ class CMAESSearchConfig:
 def register_search_configs(cs: ConfigStore) -> None:
     cs.store(group="search", name="more_schema", node=MORESearchConfig)
     cs.store(group="search", name="cmaes_schema", node=CMAESSearchConfig)
+# ---- planning ----
+from .planning import MPCParams  # noqa: E402  (conf/planner/mpc.yaml; checked again by MPCParams.__post_init__)
 
 
 _REGISTERED = False
@@ -266,7 +415,16 @@ def register_configs() -> ConfigStore:
         # ---- hardware ----
         cs.store(group="env", name="hardware_cable_schema", node=HardwareCableEnvConfig)
         cs.store(group="env", name="hardware_page_schema", node=HardwarePageEnvConfig)
+        # ---- models ----
+        cs.store(group="world_model", name="rssm_schema", node=RSSMConfig)
+        cs.store(group="world_model", name="static_schema", node=StaticModelConfig)
+        cs.store(group="latent_gp", name="svgp_schema", node=LatentGPConfig)
+        cs.store(name="train_world_model_schema", node=TrainWorldModelRecipeConfig)
+        cs.store(name="train_latent_gp_schema", node=TrainLatentGPRecipeConfig)
         register_search_configs(cs)  # search
+        # ---- planning ----
+        cs.store(group="planner", name="mpc_schema", node=MPCParams)
+        _register_page_learning(cs)  # page learning (issue 9)
         _REGISTERED = True
     return cs
 
@@ -287,8 +445,155 @@ __all__ = [
     "CollectConfig",
     "CollectRecipeConfig",
     "LoggerConfig",
+    "MPCParams",
     "RandomSectorsConfig",
     "RecorderConfig",
     "ReplayRecipeConfig",
     "register_configs",
+    "ConfigError",
+    "validate_collect",
+    "validate_recorder",
+    "validate_seed",
+    # ---- models ----
+    "AugmentConfig",
+    "EvalConfig",
+    "LatentGPConfig",
+    "ModelDataConfig",
+    "ModelPlotsConfig",
+    "RSSMConfig",
+    "StaticModelConfig",
+    "TrainLatentGPRecipeConfig",
+    "TrainWorldModelRecipeConfig",
 ]
+
+
+# ---- record ----
+class ConfigError(ValueError):
+    """A config value out of range or in disagreement with another, named by its key (one line)."""
+
+
+def _need(ok: bool, key: str, expected: str, got: Any) -> None:
+    if not ok:
+        raise ConfigError(f"{key}: expected {expected}, got {got!r}")
+
+
+def validate_recorder(rc: Any, key_shapes: dict[str, tuple[int, ...]] | None = None, prefix: str = "recorder") -> None:
+    """Check a :class:`RecorderConfig` at start; ``key_shapes`` (``"a/b"`` -> per-step shape) lets multirate axes
+    be checked against the recorded keys' ranks."""
+    _need(rc.kind in ("off", "mcap"), f"{prefix}.kind", "'off' or 'mcap'", rc.kind)
+    if rc.kind == "off":
+        return
+    _need(int(rc.chunk_kib) >= 1, f"{prefix}.chunk_kib", "a chunk size >= 1 (KiB)", rc.chunk_kib)
+    _need(rc.compression in ("zstd", "lz4", "none"), f"{prefix}.compression", "zstd, lz4 or none", rc.compression)
+    _need(float(rc.flush_s) >= 0, f"{prefix}.flush_s", "seconds >= 0", rc.flush_s)
+    _need(0 <= int(rc.live_port) <= 65535, f"{prefix}.live_port", "a TCP port in 0..65535", rc.live_port)
+    for k, v in dict(rc.multirate or {}).items():
+        where = f"{prefix}.multirate.{k}"
+        _need(hasattr(v, "get") and "axis" in v and "rate_hz" in v, where, "{axis: int, rate_hz: float}", v)
+        _need(float(v["rate_hz"]) > 0, f"{where}.rate_hz", "a rate > 0 (Hz)", v["rate_hz"])
+        shape = (key_shapes or {}).get(str(k).strip("/"))
+        if key_shapes is not None:
+            _need(shape is not None, where, f"a recorded key (one of {sorted(key_shapes)})", k)
+            _need(-len(shape) <= int(v["axis"]) < len(shape), f"{where}.axis",
+                  f"an axis of the key's per-step shape {list(shape)} (-{len(shape)}..{len(shape) - 1})", v["axis"])
+
+
+def validate_seed(cfg: Any, key: str = "seed") -> None:
+    """The run's top-level ``seed``: an integer >= 0 (numpy's SeedSequence and torch take no negative seed)."""
+    value = cfg.get(key) if hasattr(cfg, "get") else getattr(cfg, key)
+    ok = isinstance(value, int) and not isinstance(value, bool) and value >= 0
+    _need(ok, key, "an integer seed >= 0", value)
+
+
+def validate_collect(cfg: Any, episode_steps: int | None = None, action_shape: tuple[int, ...] | None = None,
+                     key_shapes: dict[str, tuple[int, ...]] | None = None) -> None:
+    """Check the collect recipe's config at start (before any run-folder content is made); the env's
+    ``episode_steps``, ``action_shape`` and recorded ``key_shapes`` (from a probe env) check agreement."""
+    c = cfg.collect
+    validate_seed(cfg)
+    _need(int(c.rollouts) >= 1, "collect.rollouts", "a number of episodes >= 1", c.rollouts)
+    _need(int(c.num_envs) >= 1, "collect.num_envs", "a number of envs >= 1", c.num_envs)
+    _need(int(c.slice_len) >= 1, "collect.slice_len", "a sequence length >= 1", c.slice_len)
+    if episode_steps is not None:
+        _need(int(c.slice_len) <= episode_steps, "collect.slice_len",
+              f"at most env.world.episode_steps={episode_steps} (a slice never crosses an episode)", c.slice_len)
+    target = str(cfg.policy.get("_target_", ""))
+    if action_shape is not None and target.endswith("RandomSectorPolicy"):
+        _need(tuple(action_shape) == (2,), "env", f"an env with a [2] velocity action for policy {target} "
+              f"(the cable world: env=cable), not {cfg.env.get('_target_')} with action {list(action_shape)}",
+              cfg.env.get("_target_"))
+    validate_recorder(cfg.recorder, key_shapes)
+# ---- page learning (issue 9: DMPs, tactile rewards, perceptual coupling, flip_nominal / flip_adapt) ----
+from .primitives import CouplingParams, DMPParams  # noqa: E402
+@dataclass
+class NominalRewardWeightsConfig:
+    """alpha, sigma, lambda of eq. 2.16 / 2.18 / 2.20 for one page size (positive magnitudes; lambda per mm)."""
+    alpha: float = MISSING
+    sigma: float = MISSING
+    lam: float = MISSING
+@dataclass
+class NominalRewardConfig:
+    """``conf/reward/nominal.yaml``: eq. 2.15–2.20's weights per page size (calibrated, see the YAML)."""
+    phi_hz: float = 100.0  # §2.4.3: BioTac at 100 Hz
+    small: NominalRewardWeightsConfig = field(default_factory=NominalRewardWeightsConfig)
+    large: NominalRewardWeightsConfig = field(default_factory=NominalRewardWeightsConfig)
+@dataclass
+class FlipDemoConfig:
+    """The one demonstration a learning run starts from (§2.5.2: one warping demonstration per page size)."""
+    family: str = "warping"  # §2.4.4: learning starts from a warping demonstration
+    seed: int = 0  # which demonstration (fixed across trials: one human demonstration per page size)
+    params: DemoParams = field(default_factory=DemoParams)
+@dataclass
+class FlipLearningConfig:
+    """The search schedule and budget (§2.5.2) and the evaluation of the first and last policy."""
+    rollouts: int | None = None  # the search's rollout budget; None: the dissertation's for the experiment (YAML)
+    batch: int = 10  # fig. 2.5: mean and variance per batch of 10 rollouts
+    eval_rollouts: int = 15  # table 2.1, figs. 2.7-2.8: 15 rollouts of the first and the last policy
+    exploration_rad: list[float] = field(default_factory=lambda: [0.01, 0.01, 0.01])
+    workers: int = 1  # open-loop rollouts in parallel worker processes (1: in this process; flip_adapt: 1 only)
+    progress: bool = True
+@dataclass
+class FlipNominalRecipeConfig:
+    """``conf/flip_nominal.yaml``: §2.5.2, a nominal flip learned from a warping demonstration by policy search."""
+    seed: int = 0
+    resume: bool = False
+    page: str = "large"  # "large" | "small"; one page size per run (-m page=small,large for both)
+    sensor_seed: int = 0  # the BioTac units (the same pair of sensors in every run of a study)
+    env: Any = MISSING
+    search: Any = MISSING
+    reward: NominalRewardConfig = field(default_factory=NominalRewardConfig)
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    demo: FlipDemoConfig = field(default_factory=FlipDemoConfig)
+    dmp: DMPParams = field(default_factory=DMPParams)
+    learning: FlipLearningConfig = field(default_factory=FlipLearningConfig)
+@dataclass
+class FlipAdaptConfig:
+    """The adaptation problem of §2.5.3 / §2.5.4."""
+    representation: str = "pca"  # "apical" (4-D) | "pca" (3-D); §2.5.4 uses pca
+    goal: str = "known"  # "known" (§2.5.3: the small-page demonstration's goal) | "learned" (§2.5.4: + goal y)
+    page: str = "small"  # the novel context (§2.5.3-2.5.4: small pages)
+    coupling: CouplingParams = field(default_factory=CouplingParams)
+    coupling_exploration_rad: float = 0.03  # 1-sd coupling weight x 1-sd channel deviation -> ~this joint offset
+    goal_std_m: float = 0.03  # initial sd of the goal y (m); the world's small/large goals lie ~60 mm apart
+    study: bool = True  # fig. 2.9: reward distributions of six trajectories under both representations
+    study_rollouts: int = 15  # §2.5.3: 15 rollouts of each of six trajectories
+@dataclass
+class FlipAdaptRecipeConfig:
+    """``conf/flip_adapt.yaml``: §2.5.3–2.5.4, a large-page nominal adapted to small pages by perceptual coupling."""
+    seed: int = 0
+    resume: bool = False
+    nominal: str = MISSING  # a flip_nominal run folder (its large-page nominal)
+    reference: str | None = None  # optional: a flip_nominal run on the novel page (the "ideal" of figs. 2.13-2.14)
+    env: Any = MISSING
+    search: Any = MISSING
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
+    adapt: FlipAdaptConfig = field(default_factory=FlipAdaptConfig)
+    learning: FlipLearningConfig = field(default_factory=FlipLearningConfig)
+def _register_page_learning(cs: ConfigStore) -> None:
+    cs.store(group="reward", name="nominal_reward_schema", node=NominalRewardConfig)
+    cs.store(name="flip_nominal_schema", node=FlipNominalRecipeConfig)
+    cs.store(name="flip_adapt_schema", node=FlipAdaptRecipeConfig)
+__all__ += ["FlipAdaptConfig", "FlipAdaptRecipeConfig", "FlipDemoConfig", "FlipLearningConfig", "FlipNominalRecipeConfig",
+            "NominalRewardConfig", "NominalRewardWeightsConfig"]

@@ -94,11 +94,13 @@ def scheduled_env(env_cfg: dict[str, Any], seed: int, start: int, stride: int) -
     return TransformedEnv(env, EpisodeSchedule(seed, start, stride))
 
 
-def _numbered(batches: Iterable[TensorDictBase], workers: int, episode_steps: int) -> Iterator[TensorDictBase]:
-    """Worker-major batches ``[W, T]`` with trajectory ids = episode index (counted from the run's start)."""
+def _numbered(batches: Iterable[TensorDictBase], workers: int, episode_steps: int,
+              first: int = 0) -> Iterator[TensorDictBase]:
+    """Worker-major batches ``[W, T]`` with trajectory ids = episode index, counted from the run's start
+    (``first``: the episodes an earlier, resumed part of the run has)."""
     for r, batch in enumerate(batches):
         batch = batch.reshape(workers, episode_steps)
-        ids = (r * workers + torch.arange(workers, dtype=torch.int64))[:, None].expand(workers, episode_steps)
+        ids = (first + r * workers + torch.arange(workers, dtype=torch.int64))[:, None].expand(workers, episode_steps)
         batch.set(TRAJ_KEY, ids.clone())
         yield batch
 
@@ -154,7 +156,8 @@ def collect_episodes_ray(
         ray_init_config={"address": address, "ignore_reinit_error": True},
     )
     try:
-        return consume_batches(_numbered(collector, workers, episode_steps), workers, episodes, episode_steps, step_s,
+        batches = _numbered(collector, workers, episode_steps, first=stats.episodes)
+        return consume_batches(batches, workers, episodes, episode_steps, step_s,
                                stats, buffer=buffer, logger=logger, hooks=hooks, progress=progress, on_batch=on_batch)
     finally:
         collector.shutdown()

@@ -6,29 +6,18 @@ from pathlib import Path
 
 
 class RecordingError(ValueError):
-    """A recording that cannot be written or read as asked.
-
-    Attributes:
-        path: the MCAP file.
-        channel: topic of the channel concerned, or ``None``.
-        offset: byte offset in the file of the record concerned (``None`` where it does not apply).
-    """
+    """A recording that cannot be written or read as asked; ``path``, ``channel`` (topic) and ``offset`` (byte
+    offset of the record concerned) say where, ``None`` where they do not apply."""
 
     def __init__(self, message: str, *, path: str | Path | None = None, channel: str | None = None,
                  offset: int | None = None) -> None:
-        self.path = None if path is None else Path(path)
-        self.channel = channel
-        self.offset = offset
-        self.detail = message
-        where = [str(self.path)] if self.path is not None else []
-        if channel is not None:
-            where.append(f"channel {channel}")
-        if offset is not None:
-            where.append(f"byte {offset}")
+        self.path, self.channel, self.offset, self.detail = None if path is None else Path(path), channel, offset, message
+        where = [str(self.path)] * (path is not None) + [f"channel {channel}"] * (channel is not None) + \
+            [f"byte {offset}"] * (offset is not None)
         super().__init__(f"{', '.join(where)}: {message}" if where else message)
 
     def __reduce__(self):  # keep the context through pickling (multiprocessing, joblib)
-        return (_rebuild, (type(self), self.detail, self.path, self.channel, self.offset))
+        return _rebuild, (type(self), self.detail, self.path, self.channel, self.offset)
 
 
 def _rebuild(cls, message, path, channel, offset):
@@ -61,15 +50,3 @@ class RecorderClosedError(RecordingError):
 
 class RecordingLossWarning(UserWarning):
     """Data was lost (truncation, a bad chunk, an episode cut short); the readable part was returned."""
-
-
-__all__ = [
-    "CorruptChunkError",
-    "MissingChannelError",
-    "RecorderClosedError",
-    "RecordingError",
-    "RecordingLossWarning",
-    "ShapeMismatchError",
-    "TruncatedRecordingError",
-    "UnknownSchemaError",
-]

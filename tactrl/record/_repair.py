@@ -1,18 +1,25 @@
-"""``recover`` (rewrite a damaged recording whole) and ``inspect_recording`` (what ``mcap_info`` prints)."""
+"""``recover`` (rewrite a damaged recording whole) and ``inspect_recording`` (what ``mcap_info`` prints).
+
+``recover`` writes with mcap's own ``Writer``, not foxglove-sdk: it copies records as they are (channel
+ids, publish times and sequence numbers included), which the SDK's ``Channel.log`` cannot express.
+"""
 
 from __future__ import annotations
 
 import json
-from collections import defaultdict
+import math
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+from google.protobuf.message import DecodeError
 from mcap.writer import CompressionType, Writer
 
 from ._errors import RecordingError
-from ._reader import ChannelInfo, ScanReport, scan
-from ._schema import EPISODE_METADATA, decode_episode
+from ._reader import ChannelInfo, ScanReport, iter_episodes, scan
+from ._schema import EPISODE_METADATA, Episode
 
 
 @dataclass
@@ -36,12 +43,12 @@ class RecoveryReport:
 
 def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 1024,
             compression: str = "zstd") -> RecoveryReport:
-    """Rewrite every readable record of ``path`` (e.g. a file whose writer was killed) into a finished
-    MCAP file ``out_path`` with index and summary; returns what was kept and what was lost.
+    """Rewrite every readable record of ``path`` (e.g. a file whose writer was killed) into a finished MCAP
+    file ``out_path`` with index and summary; returns what was kept and what was lost.
 
-    Channels, schemas, metadata and attachments are kept (ids renumbered in order of appearance);
-    a ``tactrl.recovery`` metadata record notes the source and the loss. ``out_path`` must differ
-    from ``path``. On failure (e.g. ``RecordingError`` for a file that is not MCAP) nothing is written.
+    Channels, schemas, metadata and attachments are kept (ids renumbered in order of appearance); a
+    ``tactrl.recovery`` metadata record notes the source and the loss. ``out_path`` must differ from
+    ``path``. On failure (e.g. ``RecordingError`` for a file that is not MCAP) nothing is written.
     """
     path, out_path = Path(path), Path(out_path)
     if path.resolve() == out_path.resolve():
@@ -49,63 +56,37 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
     report = ScanReport(path)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_path.with_name(f".{out_path.name}.tmp")
-    schema_ids: dict[int, int] = {}
-    channel_ids: dict[int, int] = {}
-    pending_channels: dict[int, Any] = {}
-    schemas: dict[int, Any] = {}
-    begun, ended = set(), set()
-    comp = {"zstd": CompressionType.ZSTD, "lz4": CompressionType.LZ4, "none": CompressionType.NONE}[compression]
+    sids, ids, events = {}, {}, {"begin": set(), "end": set()}
     try:
         with open(tmp, "wb") as fh:
-            w = Writer(fh, chunk_size=chunk_size, compression=comp)
+            w = Writer(fh, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
             w.start(profile="", library="tactrl recover")
-
-            def channel_id(old: int) -> int | None:
-                if old in channel_ids:
-                    return channel_ids[old]
-                ch = pending_channels.get(old)
-                if ch is None:
-                    return None
-                sid = 0
-                if ch.schema_id:
-                    if ch.schema_id not in schema_ids:
-                        s = schemas.get(ch.schema_id)
-                        if s is None:
-                            return None
-                        schema_ids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
-                    sid = schema_ids[ch.schema_id]
-                channel_ids[old] = w.register_channel(ch.topic, ch.message_encoding, sid, dict(ch.metadata))
-                return channel_ids[old]
-
             n_msgs = 0
-            for item in scan(path, report):
-                kind = item[0]
-                if kind == "schema":
-                    schemas.setdefault(item[1].id, item[1])
-                elif kind == "channel":
-                    pending_channels.setdefault(item[1].id, item[1])
-                elif kind == "message":
-                    m = item[1]
-                    cid = channel_id(m.channel_id)
-                    if cid is None:
-                        continue
-                    ch = pending_channels[m.channel_id]
-                    if ch.metadata.get("tactrl.role") == "episode":
-                        try:
-                            ev = decode_episode(m.data)
-                            (begun if ev["event"] == "begin" else ended).add(ev["episode"])
-                        except (ValueError, IndexError):
-                            pass
-                    w.add_message(cid, m.log_time, m.data, m.publish_time, m.sequence)
-                    n_msgs += 1
-                elif kind == "metadata":
-                    w.add_metadata(item[1].name, dict(item[1].metadata))
-                elif kind == "attachment":
-                    a = item[1]
-                    w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
+            for msg, _ in scan(path, report):
+                ch = report.channels.get(msg.channel_id)
+                if msg.channel_id not in ids and ch is not None and (not ch.schema_id or ch.schema_id in report.schemas):
+                    if ch.schema_id and ch.schema_id not in sids:  # channels and schemas registered on first use
+                        s = report.schemas[ch.schema_id]
+                        sids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
+                    ids[msg.channel_id] = w.register_channel(ch.topic, ch.message_encoding, sids.get(ch.schema_id, 0),
+                                                             dict(ch.metadata))
+                if msg.channel_id not in ids:
+                    continue
+                if ch.metadata.get("tactrl.role") == "episode":
+                    try:
+                        ev = Episode.FromString(msg.data)
+                        events.get(ev.event, set()).add(ev.episode)
+                    except DecodeError:
+                        pass
+                w.add_message(ids[msg.channel_id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
+                n_msgs += 1
+            for m in report.metadata:
+                w.add_metadata(m.name, dict(m.metadata))
+            for a in report.attachments:
+                w.add_attachment(a.create_time, a.log_time, a.name, a.media_type, a.data)
             rep = RecoveryReport(str(path), str(out_path), report.complete, n_msgs, report.chunks,
-                                 len(report.bad_chunks), report.end_offset, report.lost_bytes, len(ended),
-                                 len(begun - ended))
+                                 len(report.bad_chunks), report.end_offset, report.lost_bytes, len(events["end"]),
+                                 len(events["begin"] - events["end"]))
             w.add_metadata("tactrl.recovery", {k: str(v) for k, v in rep.to_dict().items()}
                            | {"loss": json.dumps(report.loss_messages())})
             w.finish()
@@ -116,68 +97,53 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
 
 
 def inspect_recording(path: str | Path) -> dict[str, Any]:
-    """Channels (topic, schema, dtype, shape, role, messages, rate), episodes, status and loss of a recording."""
+    """Channels (topic, schema, dtype, shape, role, messages, rate), episodes, status and loss of a recording;
+    ``lost`` says in steps and seconds what ``McapDataset`` cannot read back. One read, as McapDataset's."""
     path = Path(path)
-    report = ScanReport(path)
-    schemas: dict[int, Any] = {}
-    channels: dict[int, ChannelInfo] = {}
-    counts: dict[int, int] = defaultdict(int)
-    last: dict[tuple[int, int], int] = {}
-    span: dict[int, list[int]] = defaultdict(lambda: [0, 0])  # intervals within episodes: count, total ns
-    t_min, t_max = None, None
-    begun, ended, metadata, attachments = set(), set(), [], []
-    from ._schema import parse_fields
-
-    for item in scan(path, report):
-        kind = item[0]
-        if kind == "schema":
-            schemas[item[1].id] = item[1]
-        elif kind == "channel" and item[1].id not in channels:
-            channels[item[1].id] = ChannelInfo.build(item[1], schemas.get(item[1].schema_id))
-        elif kind == "message":
-            m = item[1]
-            counts[m.channel_id] += 1
-            t_min = m.log_time if t_min is None else min(t_min, m.log_time)
-            t_max = m.log_time if t_max is None else max(t_max, m.log_time)
-            ch = channels.get(m.channel_id)
-            if ch is None:
-                continue
-            if ch.role == "episode":
-                try:
-                    ev = decode_episode(m.data)
-                    (begun if ev["event"] == "begin" else ended).add(ev["episode"])
-                except (ValueError, IndexError):
-                    pass
-                continue
-            try:
-                ep = int(parse_fields(m.data).get(1, 0)) if ch.known else 0
-            except (ValueError, IndexError):
-                ep = 0
-            prev = last.get((m.channel_id, ep))
-            if prev is not None and m.log_time > prev:
-                span[m.channel_id][0] += 1
-                span[m.channel_id][1] += m.log_time - prev
-            last[(m.channel_id, ep)] = m.log_time
-        elif kind == "metadata":
-            if item[1].name != EPISODE_METADATA:
-                metadata.append(item[1].name)
-        elif kind == "attachment":
-            attachments.append({"name": item[1].name, "media_type": item[1].media_type, "bytes": len(item[1].data)})
-    rows = []
-    for cid, ch in sorted(channels.items()):
-        n_int, total = span[cid]
+    report = ScanReport(path, log_times={})
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        kept = sum(e.length for e in iter_episodes(path, count_only=True, report=report))
+    rows, spans = [], []
+    for cid, c in sorted(report.channels.items()):
+        ch = ChannelInfo.build(c, report.schemas.get(c.schema_id))
+        t = np.frombuffer(report.log_times.get(cid, b""), dtype=np.int64)
+        gaps = np.diff(t)[np.diff(t) > 0]  # the median gap: robust to the gaps between episodes
+        spans += [(t.min(), t.max())] if len(t) else []
         rows.append({
             "id": cid, "topic": ch.topic, "schema": ch.schema_name, "encoding": ch.message_encoding,
             "role": ch.role or "?", "dtype": str(ch.dtype).removeprefix("torch.") if ch.dtype else "",
-            "shape": list(ch.shape), "message_shape": list(ch.msg_shape), "messages": counts.get(cid, 0),
-            "rate_hz": (n_int / (total / 1e9)) if total else None, "tactrl": ch.known,
-        })
+            "shape": list(ch.shape), "message_shape": list(ch.msg_shape), "messages": len(t),
+            "rate_hz": 1e9 / float(np.median(gaps)) if len(gaps) and ch.role != "episode" else None,
+            "tactrl": ch.known})
+    begun, ended = report.episodes["begin"], report.episodes["end"]
+    info = next((dict(m.metadata) for m in reversed(report.metadata) if m.name == "tactrl"), {})
+    lost, loss_lines = _loss(path, rows, info, kept, report)
     return {
         "path": str(path), "bytes": report.size, "status": report.status, "complete": report.complete,
-        "messages": report.messages, "chunks": report.chunks, "bad_chunks": len(report.bad_chunks),
-        "readable_until": report.end_offset, "bytes_lost": report.lost_bytes,
+        "summary_ok": report.summary_error is None, "messages": report.messages, "chunks": report.chunks,
+        "bad_chunks": len(report.bad_chunks), "readable_until": report.end_offset, "bytes_lost": report.lost_bytes,
         "episodes": {"begun": len(begun), "ended": len(ended), "cut": len(begun - ended)},
-        "log_time_s": [None if t_min is None else t_min / 1e9, None if t_max is None else t_max / 1e9],
-        "channels": rows, "metadata": sorted(set(metadata)), "attachments": attachments,
-        "loss": report.loss_messages(),
+        "log_time_s": [min(s[0] for s in spans) / 1e9, max(s[1] for s in spans) / 1e9] if spans else [None, None],
+        "channels": rows, "metadata": sorted({m.name for m in report.metadata if m.name != EPISODE_METADATA}),
+        "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)} for a in report.attachments],
+        "lost": lost, "loss": report.loss_messages() + loss_lines,
     }
+
+
+def _loss(path: Path, rows, info: dict, kept: int, report: ScanReport) -> tuple[dict, list[str]]:
+    """Steps and seconds lost as McapDataset sees them: steps dropped from damaged or cut-off episodes, and
+    for an unfinished file a bound on what the open chunk held (its size over this file's bytes per step)."""
+    rates = [r["rate_hz"] for r in rows if r["rate_hz"] and r["role"] == "state" and r["tactrl"]]
+    dt = 1.0 / min(rates) if rates else math.nan
+    dropped = sum(max(seen - k, 0) for _, k, seen in report.dropped)
+    lost = {"steps": dropped, "seconds": dropped * dt, "steps_readable": kept, "step_s": dt}
+    lines = [f"{path}: episode {e}: McapDataset keeps {k} steps ({k * dt:.3g} s), drops {seen - k} "
+             f"({(seen - k) * dt:.3g} s)" for e, k, seen in report.dropped if seen > k or not report.complete]
+    if not report.complete and kept + dropped and info.get("chunk_size", "").isdigit():
+        per_step = report.message_bytes / (kept + dropped)
+        bound = math.ceil(int(info["chunk_size"]) / per_step)
+        lost.update(open_chunk_steps_max=bound, open_chunk_seconds_max=bound * dt)
+        lines.append(f"{path}: the writer stopped with a chunk open: up to {bound} more steps ({bound * dt:.3g} s; "
+                     f"{info['chunk_size']} B chunks at ~{per_step:.0f} B per step) never reached the disk")
+    return lost, lines

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
+import importlib.util
+import io
 import json
 import subprocess
 import sys
@@ -16,9 +19,23 @@ from .conftest import make_episodes
 ROOT = Path(__file__).resolve().parents[2]
 
 
+def _load_mcap_info():
+    spec = importlib.util.spec_from_file_location("mcap_info", ROOT / "tools" / "mcap_info.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+MCAP_INFO = _load_mcap_info()
+
+
 def _info(*args):
-    return subprocess.run([sys.executable, str(ROOT / "tools" / "mcap_info.py"), *map(str, args)],
-                          capture_output=True, text=True, timeout=120)
+    """``tools/mcap_info.py ARGS`` in this process (its ``main``; the ``__main__`` wrapper is run as a command in
+    the broken-pipe test): ``(returncode, stdout, stderr)``."""
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = MCAP_INFO.main([str(a) for a in args])
+    return subprocess.CompletedProcess(args, code, out.getvalue(), err.getvalue())
 
 
 def test_mcap_info_tells_complete_from_recoverable_and_recovers(tmp_path):
@@ -81,5 +98,15 @@ def test_recorder_benchmark_runs_and_prints_json_lines():
                            "--steps", "20", "--repeats", "1"], capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stderr[-3000:]
     rows = [json.loads(line) for line in proc.stdout.splitlines()]
-    assert {r["figure"] for r in rows} == {"recorder_payload_throughput", "collection_throughput_recorder_on"}
+    assert {r["figure"] for r in rows} == {"recorder_payload_throughput", "bare_writer_throughput",
+                                          "collection_throughput_recorder_on"}
     assert all(r["value"] > 0 and r["reference"] > 0 for r in rows)
+
+
+def test_when_json_output_is_piped_into_head_expect_no_broken_pipe_traceback(tmp_path):
+    for i in range(8):
+        with Recorder(tmp_path / f"r{i}.mcap") as rec:
+            rec.write(make_episodes(1, 3))
+    proc = subprocess.run(f"{sys.executable} {ROOT / 'tools' / 'mcap_info.py'} --json {tmp_path} | head -c 10",
+                          shell=True, capture_output=True, text=True, timeout=120)
+    assert "BrokenPipeError" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
