@@ -12,6 +12,7 @@ and velocity commands in m/s; page: joints J2, J4, J6 in rad and position target
 from __future__ import annotations
 
 import abc
+import functools
 import time
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -109,6 +110,23 @@ class RobotDriver(_Device):
     def __init__(self) -> None:
         super().__init__()
         self._estopped = False
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        """Wrap a subclass's :meth:`read_state` so every reading's ``estopped`` is recorded for :attr:`estopped`
+        (a driver only returns ``RobotState(estopped=...)``; it need not know about the property)."""
+        super().__init_subclass__(**kwargs)
+        read = cls.__dict__.get("read_state")
+        if read is None or getattr(read, "__isabstractmethod__", False) or getattr(read, "_records_estop", False):
+            return
+
+        @functools.wraps(read)
+        def read_state(self: "RobotDriver") -> RobotState:
+            state = read(self)
+            self._estopped = bool(state.estopped)
+            return state
+
+        read_state._records_estop = True  # type: ignore[attr-defined]
+        cls.read_state = read_state  # type: ignore[method-assign]
 
     def __exit__(self, *exc: Any) -> None:
         """Stop the arm (also on an exception), then close the link."""

@@ -18,7 +18,8 @@ class LimitError(HardwareError, ValueError):
 
 
 class NonFiniteCommandError(HardwareError, ValueError):
-    """A command with NaN or inf (or of the wrong shape); the safe command in ``context['held']`` was sent."""
+    """A command with NaN or inf (or of the wrong shape or a non-floating dtype); the safe command in
+    ``context['held']`` was sent."""
 
 
 class SafetyViolationError(HardwareError):

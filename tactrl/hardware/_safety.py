@@ -2,7 +2,8 @@
 
 Every command goes through :meth:`SafetyLayer.filter` before it reaches ``driver.send``:
 
-1. non-finite or wrong-shaped -> :class:`~tactrl.hardware.NonFiniteCommandError` (the caller sends
+1. non-finite, wrong-shaped or not floating point (a bool / integer action, as the sim envs refuse it) ->
+   :class:`~tactrl.hardware.NonFiniteCommandError` (the caller sends
    :meth:`SafetyLayer.hold`: zero velocity, or the last safe position target);
 2. speed: velocity commands are scaled to ``|u| <= v_max`` (the sim's ``clipped``), position targets move at
    most ``v_max * dt`` per joint (the sim's rate clip, ``clipped``);
@@ -144,11 +145,18 @@ class SafetyLayer:
 
     # ------------------------------------------------------------------ filter
     def check_finite(self, command) -> np.ndarray:
-        arr = np.asarray(command.detach().cpu().numpy() if hasattr(command, "detach") else command, dtype=np.float64)
+        raw = np.asarray(command.detach().cpu().numpy() if hasattr(command, "detach") else command)
+        hold = "zero velocity" if self.mode == "velocity" else "the last safe target"
+        if not np.issubdtype(raw.dtype, np.floating):  # a bool / integer action would be cast silently (True -> 1)
+            dtype = getattr(command, "dtype", raw.dtype)
+            raise NonFiniteCommandError(
+                f"'action' must be a floating-point tensor, got dtype {dtype} (shape {list(raw.shape)}): holding "
+                f"{hold}", command=raw.tolist(), dtype=str(dtype))
+        arr = raw.astype(np.float64)
         if arr.shape != (self.dim,) or not np.isfinite(arr).all():
             raise NonFiniteCommandError(
                 f"'action' must be finite with shape [{self.dim}], got {np.asarray(arr).tolist()}: holding "
-                f"{'zero velocity' if self.mode == 'velocity' else 'the last safe target'}", command=arr.tolist())
+                f"{hold}", command=arr.tolist())
         return arr
 
     def filter(self, command, position: np.ndarray) -> SafeCommand:

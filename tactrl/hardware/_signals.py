@@ -3,6 +3,14 @@ there before (the recorder's guard closes its recordings, then the signal acts a
 
 Installed on top of whatever handler is current when the first env registers (from the main thread):
 recipes open their recorder before the Collector builds its env, so the order is stop -> recorder closed.
+
+The handler before ours is kept for as long as ours is in the chain, so it is always called (or put back):
+
+- the last env closes with ours on top: the previous handler is put back;
+- the last env closes with another handler stacked on ours since (a recorder opened after the env, which
+  saved ours and calls it): ours stays in that chain as a pass-through to the previous handler (with no env
+  open it stops nothing), and is not installed a second time when the next env opens; the stacked handler
+  puts ours back when it goes, and the next env closing with ours on top restores the previous one.
 """
 
 from __future__ import annotations
@@ -17,7 +25,7 @@ from typing import Any
 log = logging.getLogger(__name__)
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _ENVS: "weakref.WeakSet[Any]" = weakref.WeakSet()
-_SAVED: dict[int, Any] = {}
+_SAVED: dict[int, Any] = {}  # signum -> the handler before ours, while ours is in the chain
 _LOCK = threading.Lock()
 
 
@@ -28,7 +36,11 @@ def _on_signal(signum: int, frame) -> None:
             env.emergency_stop(f"{name} received")
         except Exception:  # stopping the others (and passing the signal on) matters more
             log.exception("stopping the robot on %s failed", name)
-    prev = _SAVED.get(signum, signal.SIG_DFL)
+    _pass_on(signum, frame, _SAVED.get(signum, signal.SIG_DFL))
+
+
+def _pass_on(signum: int, frame, prev: Any) -> None:
+    """Act as the handler before ours would have: call it, or the default action (SIG_IGN / None: nothing)."""
     if callable(prev):
         prev(signum, frame)
     elif prev == signal.SIG_DFL:
@@ -43,6 +55,8 @@ def register(env: Any) -> None:
         if threading.current_thread() is not threading.main_thread():
             return  # only the main thread may install handlers (a worker thread's env relies on the watchdog)
         for sig in SIGNALS:
+            if sig in _SAVED:
+                continue  # ours is in the chain already (on top, or under a handler that calls it)
             cur = signal.getsignal(sig)
             if cur is _on_signal or cur is signal.SIG_IGN or cur is None:
                 continue
@@ -56,6 +70,7 @@ def unregister(env: Any) -> None:
         if len(_ENVS) or threading.current_thread() is not threading.main_thread():
             return
         for sig, prev in list(_SAVED.items()):
-            if signal.getsignal(sig) is _on_signal:
+            if signal.getsignal(sig) is _on_signal:  # on top: put the one before back
                 signal.signal(sig, prev)
-            del _SAVED[sig]
+                del _SAVED[sig]
+            # else a handler stacked on ours calls ours: keep ``prev`` so ours passes the signal on to it

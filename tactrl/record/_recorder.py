@@ -165,7 +165,7 @@ class _Sink:
 
 # ---------------------------------------------------------------- signals: one handler for every open recorder
 _OPEN: dict[int, Recorder] = {}
-_SAVED: dict[int, Any] = {}       # signum -> the handler before ours, while ours is installed
+_SAVED: dict[int, Any] = {}       # signum -> the handler before ours, while ours is in the chain
 if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_OPEN.clear)  # a forked child has no recorder of its own to close
 
@@ -193,12 +193,15 @@ def _pass_on(signum: int, frame, prev) -> None:
         prev(signum, frame)
     elif prev == signal.SIG_DFL:
         signal.signal(signum, signal.SIG_DFL)
+        _SAVED.pop(signum, None)
         os.kill(os.getpid(), signum)
 
 
 def _register(rec: Recorder) -> None:
     _OPEN[id(rec)] = rec
     for sig in (signal.SIGINT, signal.SIGTERM) if threading.current_thread() is threading.main_thread() else ():
+        if sig in _SAVED:  # ours is in the chain already: on top, or under a handler stacked on it that calls it
+            continue
         cur = signal.getsignal(sig)
         if cur is not _on_signal and cur not in (signal.SIG_IGN, None):
             _SAVED[sig] = cur
@@ -209,9 +212,11 @@ def _unregister(rec: Recorder) -> None:
     _OPEN.pop(id(rec), None)
     if not _OPEN and threading.current_thread() is threading.main_thread():  # only the main thread may
         for sig, prev in list(_SAVED.items()):
-            if signal.getsignal(sig) is _on_signal:
+            if signal.getsignal(sig) is _on_signal:  # on top: put the one before back
                 signal.signal(sig, prev)
-            del _SAVED[sig]
+                del _SAVED[sig]
+            # else a handler stacked on ours since (e.g. a hardware env's) calls ours: keep ``prev``, so ours
+            # passes the signal on to it (and is put back on top, then restores it, when that handler goes)
 
 
 class Recorder:

@@ -133,6 +133,25 @@ def test_when_command_is_nan_expect_typed_error_zero_velocity_sent_and_env_usabl
     assert all(np.isfinite(c).all() for c in robot.sent)
 
 
+def test_when_the_action_is_bool_expect_a_typed_error_like_the_sim_and_zero_velocity_sent(fake_cable_env):
+    robot = FakeRobot()
+    env = fake_cable_env(robot)
+    sim = CableEnv(world=CableWorldParams(episode_steps=5))
+    td = env.reset()
+    td["action"] = torch.tensor([0.03, 0.0])
+    td = env.step_mdp(env.step(td))
+    td["action"] = torch.tensor([True, False])
+    with pytest.raises(ValueError, match="floating-point tensor, got dtype torch.bool") as err:
+        env.step(td)
+    assert isinstance(err.value, NonFiniteCommandError)
+    assert np.array_equal(robot.sent[-1], np.zeros(2)) and err.value.context["held"] == [0.0, 0.0]
+    sim_td = sim.reset()
+    sim_td["action"] = torch.tensor([True, False])
+    with pytest.raises(ValueError, match="floating-point tensor, got dtype torch.bool"):  # the same words
+        sim.step(sim_td)
+    sim.close()
+
+
 def test_when_command_is_out_of_limits_expect_clipped_and_flagged_in_the_tensordict(fake_cable_env):
     robot = FakeRobot()
     env = fake_cable_env(robot, world={"start_angle_deg": 0.0})
@@ -248,3 +267,45 @@ def test_reset_seed_replays_the_episodes_start_and_seeds_match_the_sim(fake_cabl
     again = env.reset(TensorDict({("meta", "reset_seed"): h["meta", "episode_seed"].clone()}, batch_size=[]))
     assert torch.allclose(again["state", "gripper_xy"], h["state", "gripper_xy"])
     sim.close()
+
+
+def test_when_a_drivers_reading_says_estop_expect_the_estopped_property_to_say_so():
+    from tactrl.hardware import RobotDriver, RobotState
+
+    class MinimalArm(RobotDriver):  # written as tactrl/hardware/README.md shows: it only returns readings
+        dim, mode = 2, "velocity"
+
+        def __init__(self) -> None:
+            super().__init__()
+            self.pressed = False
+
+        def _connect(self) -> None:
+            pass
+
+        def _close(self) -> None:
+            pass
+
+        def read_state(self) -> RobotState:
+            return RobotState(np.zeros(2), np.zeros(2), estopped=self.pressed)
+
+        def _send(self, command):
+            return command
+
+        def stop(self) -> None:
+            pass
+
+        def move_to(self, position, duration_s):
+            return self.read_state()
+
+    arm = MinimalArm()
+    assert not arm.estopped
+    arm.pressed = True
+    assert arm.read_state().estopped and arm.estopped  # "the e-stop state seen at the last reading"
+    arm.pressed = False
+    arm.read_state()
+    assert not arm.estopped
+    # a subclass of a driver keeps recording once (no double wrapping)
+    sub = type("SubArm", (MinimalArm,), {})()
+    sub.pressed = True
+    sub.read_state()
+    assert sub.estopped and type(sub).read_state is MinimalArm.read_state

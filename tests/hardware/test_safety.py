@@ -74,6 +74,17 @@ def test_when_command_is_nan_inf_or_misshaped_expect_typed_error_and_zero_veloci
     assert np.linalg.norm(out.command) <= 0.5 * 0.2 + 1e-12
 
 
+@pytest.mark.parametrize("bad", [torch.tensor([True, False]), torch.tensor([1, 0]), np.array([1, 0], dtype=np.int32)])
+def test_when_command_is_bool_or_integer_expect_typed_error_naming_the_dtype_and_zero_velocity_held(bad):
+    layer = cable_layer()
+    layer.reset(np.array([0.25, 0.0]))
+    layer.filter(np.array([0.03, 0.0]), np.array([0.25, 0.0]))
+    # as the sim envs refuse it: True would otherwise be sent as 1 m/s (clipped to full speed)
+    with pytest.raises(NonFiniteCommandError, match=r"'action' must be a floating-point tensor, got dtype .*(bool|int)"):
+        layer.filter(bad, np.array([0.25, 0.0]))
+    assert np.array_equal(layer.hold(), np.zeros(2))
+
+
 def test_when_position_target_is_nan_expect_the_last_safe_target_held():
     layer = SafetyLayer.for_page(PageLimits(), step_s=0.01)
     q0 = np.array([1.0, -0.5, 0.3])

@@ -76,7 +76,12 @@ def test_when_a_recorder_guard_is_below_the_env_expect_robot_stopped_then_record
     assert events[:2] == ["robot stopped", "recording closed"] and rec.closed and not env.active
     assert calls == ["original"] and kills == []
     env.close(raise_if_closed=False)
-    assert signal.getsignal(SIG) is original  # env put the guard back, the closed recorder its own before
+    # the env put the recorder's guard back; closed under the env's handler, the guard kept the original and
+    # passes signals on to it, until the next recorder closes with it on top and restores the original
+    fire()
+    assert calls == ["original"] * 2 and kills == []
+    Recorder(tmp_path / "s.mcap").close()
+    assert signal.getsignal(SIG) is original
 
 
 def test_when_the_env_closes_before_a_recorder_opened_after_it_expect_the_previous_handler_still_chained(
