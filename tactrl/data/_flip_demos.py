@@ -102,6 +102,20 @@ def flip_metrics(traces: dict[str, np.ndarray], move_s: float, late_fraction: fl
     }
 
 
+GROUND_TRUTH_KEYS = (("state", "binder_markers"), ("state", "binder_marker_yz"), ("state", "page_angle"))
+
+
+def check_ground_truth(env, page: str) -> None:
+    """The figures need the binder markers and the page angle: ``ValueError`` naming the env and the missing
+    ``("state", ...)`` keys when ``env`` lacks them (a robot without motion capture: ``env=hardware_page``)."""
+    have = set(env.observation_spec.keys(True, True))
+    missing = [k for k in GROUND_TRUTH_KEYS if k not in have]
+    if missing:
+        raise ValueError(f"flip_demos measures the binder and the page from ground truth: env "
+                         f"{type(env).__name__} (page {page!r}) lacks {missing}; on a robot a driver must provide "
+                         f"them (RobotDriver.state_keys, e.g. motion capture)")
+
+
 def run_family(env, family: str, n: int, seed: int, demo_params: DemoParams | None = None,
                bar: Any | None = None, recorder: Any | None = None
                ) -> tuple[list[dict[str, float]], list[dict[str, np.ndarray]]]:
@@ -160,6 +174,11 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         for pi, page in enumerate(pages):
             env_seed = int(cfg.seed) + 1000 * pi
             env = instantiate(cfg.env, page=page, seed=env_seed, _convert_="object")
+            try:
+                check_ground_truth(env, page)
+            except ValueError:
+                env.close()
+                raise
             summary.setdefault("params", {})[page] = env.params_dict()
             all_traces[page] = {}
             recorder = None

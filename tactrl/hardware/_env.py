@@ -32,8 +32,8 @@ from torchrl.data import Binary, Unbounded
 from torchrl.envs import EnvBase
 
 from ..envs import (
-    CABLE_SAFETY_FLAGS, PAGE_SAFETY_FLAGS, PAGE_TACTILE_KEYS, EpisodeSeeder, PageWorldParams, PolarWorkspace,
-    cable_frame, cable_specs, coerce_params, observation_leaves, page_frame, page_specs, step_output,
+    CABLE_SAFETY_FLAGS, PAGE_SAFETY_FLAGS, PAGE_TACTILE_KEYS, PAGE_WIDTHS_M, EpisodeSeeder, PageWorldParams,
+    PolarWorkspace, cable_frame, cable_specs, coerce_params, observation_leaves, page_frame, page_specs, step_output,
 )
 from . import _signals
 from ._drivers import RobotDriver, RobotState, TactileDriver, TactileFrame
@@ -99,10 +99,18 @@ class HardwarePageParams:
     def home(self) -> np.ndarray:
         if self.home_joints_rad is not None:
             return np.asarray(self.home_joints_rad, dtype=np.float64)
+        return self.arm().ik(self.geometry().home_pose)
+
+    def arm(self):
+        """The 3-joint planar arm of this page's world (:class:`~tactrl.primitives.PlanarArm`, §2.4.3)."""
+        return PageWorldParams(page=self.page).arm
+
+    def geometry(self):
+        """Spine, page width and grasp of this page (:class:`~tactrl.primitives.FlipGeometry`, m)."""
         from ..primitives import FlipGeometry
 
         w = PageWorldParams(page=self.page)
-        return w.arm.ik(FlipGeometry(w.spine_yz_m, w.page_width_m, w.grasp_inset_m).home_pose)
+        return FlipGeometry(w.spine_yz_m, w.page_width_m, w.grasp_inset_m)
 
 
 def _positive(obj: Any, names: Sequence[str]) -> None:
@@ -132,6 +140,11 @@ class HardwareEnv(EnvBase):
         retry_backoff_s: wait between retries (s).
         seed, first_episode: per-episode seeds, as the sim envs (``("meta","reset_seed")`` on reset replays one).
         handle_signals: on SIGINT/SIGTERM stop the robot first, then pass the signal on.
+        page: task ``page`` only: ``"small"`` or ``"large"``, overriding ``world.page`` (as ``PageFlipEnv(page=)``,
+            so the page recipes build either env alike: ``instantiate(cfg.env, page=..., seed=...)``).
+
+    Task ``page`` also has :attr:`arm`, :attr:`geometry` and :attr:`home_joints`, as :class:`PageFlipEnv` (the
+    demonstrations and DMPs are made from them).
     """
 
     batch_locked = True
@@ -148,17 +161,24 @@ class HardwareEnv(EnvBase):
         seed: int | None = None,
         first_episode: int = 0,
         handle_signals: bool = True,
+        page: str | None = None,
         device: str | torch.device = "cpu",
     ) -> None:
         super().__init__(device=device, batch_size=torch.Size([]))
         if task not in ("cable", "page"):
             raise ValueError(f"HardwareEnv.task must be 'cable' or 'page', got {task!r}")
+        if page is not None and task != "page":
+            raise ValueError(f"HardwareEnv.page is for task 'page' only (task is {task!r}), got page={page!r}")
+        if page is not None and page not in PAGE_WIDTHS_M:
+            raise ValueError(f"HardwareEnv.page must be one of {sorted(PAGE_WIDTHS_M)}, got {page!r}")
         if int(read_retries) < 0:
             raise ValueError(f"HardwareEnv.read_retries must be >= 0, got {read_retries!r}")
         self.task = task
         params_cls, limits_cls = ((HardwareCableParams, CableLimits) if task == "cable"
                                   else (HardwarePageParams, PageLimits))
         self.world = coerce_params(world, params_cls, "world")
+        if page is not None:
+            self.world = replace(self.world, page=page)
         self.limits = coerce_params(limits, limits_cls, "limits")
         self.read_retries, self.retry_backoff_s = int(read_retries), float(retry_backoff_s)
         if not isinstance(robot, RobotDriver):
@@ -485,6 +505,33 @@ class HardwareEnv(EnvBase):
 
     def __exit__(self, *exc: Any) -> None:
         self.close(raise_if_closed=False)
+
+    # ------------------------------------------------------------------ the page task's arm (as PageFlipEnv)
+    def _page_only(self, name: str) -> None:
+        if self.task != "page":
+            raise AttributeError(f"HardwareEnv.{name} exists for task 'page' only (this env's task is {self.task!r})")
+
+    @property
+    def arm(self):
+        """The 3-joint planar arm (:class:`~tactrl.primitives.PlanarArm`; task ``page``)."""
+        self._page_only("arm")
+        return self.world.arm()
+
+    @property
+    def geometry(self):
+        """The page's flip geometry (:class:`~tactrl.primitives.FlipGeometry`; task ``page``)."""
+        self._page_only("geometry")
+        return self.world.geometry()
+
+    @property
+    def home_joints(self) -> np.ndarray:
+        """J2, J4, J6 at the start of an episode ``[3]`` (rad; task ``page``)."""
+        self._page_only("home_joints")
+        return self.world.home()
+
+    def mjcf_attachments(self) -> list[tuple[str, bytes, str]]:
+        """No MJCF to embed in a recording: a robot is not a MuJoCo model (the sim envs return theirs)."""
+        return []
 
     def params_dict(self) -> dict[str, Any]:
         """Task, protocol, limits and drivers, for recordings and summaries."""

@@ -309,3 +309,58 @@ def test_when_a_drivers_reading_says_estop_expect_the_estopped_property_to_say_s
     sub.pressed = True
     sub.read_state()
     assert sub.estopped and type(sub).read_state is MinimalArm.read_state
+
+
+def test_page_recipes_build_the_hardware_page_env_as_the_sim_and_play_a_flip_demonstration():
+    """conf/env/hardware_page.yaml as flip_demos builds it (instantiate(cfg.env, page=, seed=)), with fake drivers:
+    the arm, geometry and home of PageFlipEnv, and a demonstration played through env.rollout."""
+    from pathlib import Path
+
+    from hydra import compose, initialize_config_dir
+    from hydra.utils import instantiate
+    from omegaconf import open_dict
+
+    from tactrl.config import register_configs
+    from tactrl.data._flip_demos import check_ground_truth, flip_traces, rollout_demo
+    from tactrl.primitives import make_demonstrations
+
+    register_configs()
+    conf = Path(__file__).resolve().parents[2] / "conf"
+    with initialize_config_dir(config_dir=str(conf), version_base="1.3"):
+        cfg = compose("flip_demos", overrides=["env=hardware_page", "env.world.settle_s=0.0", "env.world.move_s=0.01"])
+    sim = PageFlipEnv(page="large", seed=3)
+    mocap = {"binder_markers": [0.001] * 3, "binder_marker_yz": [[0.001, 0.0]] * 3, "page_angle": [0.0]}
+    with open_dict(cfg):
+        cfg.env.robot = {"_target_": "tests.hardware.conftest.FakeRobot", "mode": "position", "dim": 3,
+                         "start": sim.home_joints.tolist(), "extra": mocap}
+        cfg.env.tactile = {"biotac": {"_target_": "tests.hardware.conftest.FakeBioTac"}}
+    env = instantiate(cfg.env, page="large", seed=3, _convert_="object")
+    try:
+        assert env.world.page == "large"
+        np.testing.assert_allclose(env.home_joints, sim.home_joints, atol=1e-12)
+        np.testing.assert_array_equal(env.arm.limits, sim.arm.limits)
+        np.testing.assert_allclose(env.geometry.home_pose, sim.geometry.home_pose, atol=1e-12)
+        check_ground_truth(env, "large")
+        demo = make_demonstrations("warping", 1, env.geometry, env.arm, seed=0)[0]
+        traces = flip_traces(rollout_demo(env, demo, max_steps=5))
+        assert traces["binder_yz_m"].shape == (6, 3, 2) and traces["pdc"].shape == (6, 2)
+        assert env.mjcf_attachments() == [] and env.params_dict()["world"]["page"] == "large"
+    finally:
+        env.close()
+        sim.close()
+
+
+def test_when_a_page_recipe_gets_a_robot_without_ground_truth_expect_an_error_naming_the_missing_keys():
+    from tactrl.data._flip_demos import check_ground_truth
+
+    robot = FakeRobot("position", 3, start=np.zeros(3))
+    env = HardwareEnv("page", robot, [FakeBioTac()], world=dict(settle_s=0.0, move_s=0.01), page="small")
+    try:
+        with pytest.raises(ValueError, match=r"lacks \[\('state', 'binder_markers'\).*motion capture"):
+            check_ground_truth(env, "small")
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="task 'page' only"):
+        HardwareEnv("cable", FakeRobot(), [FakeGelSight()], page="small")
+    with pytest.raises(ValueError, match="must be one of"):
+        HardwareEnv("page", FakeRobot("position", 3, start=np.zeros(3)), [FakeBioTac()], page="medium")
