@@ -100,7 +100,9 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
             cable_angle_deg={"min": float(np.degrees(angle.min())), "max": float(np.degrees(angle.max()))},
             projected_fraction=float(nxt["safety", "projected"].float().mean()),
         )
-        _cable_plots(run, data, probe.sensor.markers_mm, episode_steps, step_s, int(c.plot_fields))
+    grid = getattr(getattr(probe, "sensor", None), "markers_mm", None)  # sim GelSight or a hardware driver's
+    if ("tactile", "markers") in nxt.keys(include_nested=True) and grid is not None:
+        _cable_plots(run, data, grid, episode_steps, step_s, int(c.plot_fields))
     run.write_summary(summary)
     log.info("collected %d pairs (%.0f sim s) in %.1f s wall -> %s", stats.pairs, stats.sim_seconds,
              stats.wall_seconds, run.root)
@@ -215,13 +217,16 @@ def _cable_plots(run: RunDir, data, grid_mm: np.ndarray, episode_steps: int, ste
     from ..viz import plot_cable_coverage, plot_marker_fields
 
     nxt = data["next"]
-    plot_cable_coverage(nxt["state", "cable_length"].numpy(), nxt["state", "cable_angle"].numpy(),
-                        nxt["state", "cable_tension"].numpy(), run.plots / "coverage.png")
+    truth = all(("state", k) in nxt.keys(include_nested=True) for k in ("cable_length", "cable_angle", "cable_tension"))
+    if truth:  # the (d, alpha) coverage needs ground truth; a robot without motion capture has the fields only
+        plot_cable_coverage(nxt["state", "cable_length"].numpy(), nxt["state", "cable_angle"].numpy(),
+                            nxt["state", "cable_tension"].numpy(), run.plots / "coverage.png")
     if n_fields > 0:
         idx = np.linspace(0, min(episode_steps, len(data)) - 1, n_fields).round().astype(int)
         fields = nxt["tactile", "markers"][idx].numpy()
-        titles = [f"t={nxt['time', 'sim'][i].item():.1f} s, T={nxt['state', 'cable_tension'][i].item():.1f} N, "
-                  f"a={np.degrees(nxt['state', 'cable_angle'][i].item()):.0f} deg" for i in idx]
+        titles = [f"t={nxt['time', 'sim'][i].item():.1f} s" + (
+                  f", T={nxt['state', 'cable_tension'][i].item():.1f} N, "
+                  f"a={np.degrees(nxt['state', 'cable_angle'][i].item()):.0f} deg" if truth else "") for i in idx]
         plot_marker_fields(fields, grid_mm, run.plots / "marker_fields.png", titles)
 
 

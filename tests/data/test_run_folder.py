@@ -123,3 +123,29 @@ def test_when_flip_demos_gets_a_negative_seed_expect_config_error_naming_seed_an
     with pytest.raises(ConfigError, match=r"^seed: expected an integer seed >= 0, got -3$"):
         flip_demos_run(bad, tmp_path)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_when_the_cable_env_has_no_ground_truth_expect_the_marker_field_plots_still_written(tmp_path):
+    """A robot without motion capture (env=hardware_cable, no ("state", cable_*) keys): no coverage plot, but
+    the marker fields (titled by time only) are drawn from ("tactile","markers") alone."""
+    from tensordict import TensorDict
+
+    from tactrl.data._run import _cable_plots
+    from tactrl.runs import RunDir
+    from tactrl.sensors import marker_grid_mm
+
+    grid = marker_grid_mm(10, 13, 1.5)
+    n = 6
+    nxt = TensorDict({("tactile", "markers"): torch.randn(n, 130, 2) * 0.1,
+                      ("time", "sim"): torch.arange(1, n + 1, dtype=torch.float64)[:, None] * 0.2,
+                      ("state", "gripper_xy"): torch.zeros(n, 2)}, [n])
+    run = RunDir(tmp_path / "run")
+    _cable_plots(run, TensorDict({"next": nxt}, [n]), grid, episode_steps=n, step_s=0.2, n_fields=3)
+    assert (run.plots / "marker_fields.png").stat().st_size > 0
+    assert not (run.plots / "coverage.png").exists()
+    # with ground truth both are drawn
+    for k in ("cable_length", "cable_angle", "cable_tension"):
+        nxt["state", k] = torch.rand(n, 1)
+    run2 = RunDir(tmp_path / "run2")
+    _cable_plots(run2, TensorDict({"next": nxt}, [n]), grid, episode_steps=n, step_s=0.2, n_fields=3)
+    assert (run2.plots / "marker_fields.png").exists() and (run2.plots / "coverage.png").exists()
