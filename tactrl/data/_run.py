@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import logging
 from contextlib import ExitStack
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ from torchrl.envs import EnvBase, ParallelEnv, SerialEnv
 from ..runs import RunDir, atomic_write_json
 from ._buffers import load_sequence_buffer, save_buffer, sequence_buffer
 from ._collect import CollectStats, collect_episodes
+from ._ray import check_collect_backend, collect_episodes_ray
 
 log = logging.getLogger(__name__)
 
@@ -40,6 +42,7 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
 
     c = cfg.collect
     validate_collect(cfg)
+    backend = check_collect_backend(cfg)
     probe = instantiate(cfg.env, _convert_="object")
     episode_steps = int(probe.world.episode_steps)
     step_s = float(probe.world.step_s)
@@ -67,9 +70,11 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         earlier = buffer[: done.pairs].exclude("index").reshape(done.episodes, episode_steps) if done.episodes else None
         hooks = [] if finished else open_recorder_hooks(cfg, run, params, stack,
                                                         model_path=getattr(probe, "model_path", None), earlier=earlier)
-        stats = collect_episodes(make_env, policy, episodes=int(c.rollouts), episode_steps=episode_steps,
-                                 step_s=step_s, buffer=buffer, logger=logger, hooks=hooks,
-                                 progress=bool(c.progress), seed=int(cfg.seed), done=done, on_batch=checkpoint)
+        collect = (partial(collect_episodes_ray, cfg.env, workers=n_envs, ray_cfg=c.ray) if backend == "ray"
+                   else partial(collect_episodes, make_env))
+        stats = collect(policy, episodes=int(c.rollouts), episode_steps=episode_steps,
+                        step_s=step_s, buffer=buffer, logger=logger, hooks=hooks,
+                        progress=bool(c.progress), seed=int(cfg.seed), done=done, on_batch=checkpoint)
     save_buffer(buffer, run.root / "buffer")
     resumed = done.episodes
     data = buffer[:]
@@ -95,7 +100,9 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
             cable_angle_deg={"min": float(np.degrees(angle.min())), "max": float(np.degrees(angle.max()))},
             projected_fraction=float(nxt["safety", "projected"].float().mean()),
         )
-        _cable_plots(run, data, probe.sensor.markers_mm, episode_steps, step_s, int(c.plot_fields))
+    grid = getattr(getattr(probe, "sensor", None), "markers_mm", None)  # sim GelSight or a hardware driver's
+    if ("tactile", "markers") in nxt.keys(include_nested=True) and grid is not None:
+        _cable_plots(run, data, grid, episode_steps, step_s, int(c.plot_fields))
     run.write_summary(summary)
     log.info("collected %d pairs (%.0f sim s) in %.1f s wall -> %s", stats.pairs, stats.sim_seconds,
              stats.wall_seconds, run.root)
@@ -210,13 +217,16 @@ def _cable_plots(run: RunDir, data, grid_mm: np.ndarray, episode_steps: int, ste
     from ..viz import plot_cable_coverage, plot_marker_fields
 
     nxt = data["next"]
-    plot_cable_coverage(nxt["state", "cable_length"].numpy(), nxt["state", "cable_angle"].numpy(),
-                        nxt["state", "cable_tension"].numpy(), run.plots / "coverage.png")
+    truth = all(("state", k) in nxt.keys(include_nested=True) for k in ("cable_length", "cable_angle", "cable_tension"))
+    if truth:  # the (d, alpha) coverage needs ground truth; a robot without motion capture has the fields only
+        plot_cable_coverage(nxt["state", "cable_length"].numpy(), nxt["state", "cable_angle"].numpy(),
+                            nxt["state", "cable_tension"].numpy(), run.plots / "coverage.png")
     if n_fields > 0:
         idx = np.linspace(0, min(episode_steps, len(data)) - 1, n_fields).round().astype(int)
         fields = nxt["tactile", "markers"][idx].numpy()
-        titles = [f"t={nxt['time', 'sim'][i].item():.1f} s, T={nxt['state', 'cable_tension'][i].item():.1f} N, "
-                  f"a={np.degrees(nxt['state', 'cable_angle'][i].item()):.0f} deg" for i in idx]
+        titles = [f"t={nxt['time', 'sim'][i].item():.1f} s" + (
+                  f", T={nxt['state', 'cable_tension'][i].item():.1f} N, "
+                  f"a={np.degrees(nxt['state', 'cable_angle'][i].item()):.0f} deg" if truth else "") for i in idx]
         plot_marker_fields(fields, grid_mm, run.plots / "marker_fields.png", titles)
 
 

@@ -138,15 +138,3 @@ class MjEnvCommon:
     def close(self, *, raise_if_closed: bool = True) -> None:
         self._renderer.close()
         super().close(raise_if_closed=raise_if_closed)  # type: ignore[misc]
-
-    @staticmethod
-    def _episode_flags(out: dict, reset: bool, truncated: bool) -> dict:
-        """Add ``reward`` (zero: the worlds define no task reward), ``terminated``, ``truncated``, ``done``."""
-        import torch
-
-        if not reset:
-            out["reward"] = torch.zeros(1, dtype=torch.float32)
-        out["terminated"] = torch.zeros(1, dtype=torch.bool)
-        out["truncated"] = torch.tensor([bool(truncated) and not reset])
-        out["done"] = out["truncated"].clone()
-        return out

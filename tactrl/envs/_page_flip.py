@@ -17,21 +17,18 @@ import mujoco
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torchrl.data import Binary, Bounded, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from ..primitives import FlipGeometry, PlanarArm
 from ..sensors import BioTacModel, BioTacParams, FingertipContacts
 from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
-from ._seeding import RESET_SEED_KEY, EpisodeSeeder
+from ._page_task import FINGERS, JOINTS, page_frame, page_specs
 from ._page_world import PageWorldParams, page_flip_mjcf, page_flip_scene
+from ._seeding import RESET_SEED_KEY, EpisodeSeeder
+from ._task import Frame, frame_buffers, nest, observation_leaves, step_output, write_frame
 from ._validation import check_action, coerce_params
 
 log = logging.getLogger(__name__)
-
-FINGERS = ("top", "bottom")  # named by where they are at home (above / below the page)
-JOINTS = ("J2", "J4", "J6")
-
 
 _EFC_OFFSETS = np.arange(3)
 
@@ -56,79 +53,6 @@ def _as_slice(idx: np.ndarray) -> slice | np.ndarray:
     if idx.size and np.all(np.diff(idx) == 1):
         return slice(int(idx[0]), int(idx[-1]) + 1)
     return idx
-
-
-# ---------------------------------------------------------------------- specs and observation assembly
-# Module-level so a hardware env can share them (issue 11): the keys, shapes, dtypes and bounds of the page task.
-
-def page_flip_specs(joint_limits: np.ndarray, pixels_hw: tuple[int, int] | None = None) -> dict[str, Composite]:
-    """The page task's TorchRL specs: ``{"observation", "action", "reward", "done"}`` (unbatched).
-
-    ``joint_limits`` ``[3, 2]`` (rad) bound the action and ``("safety","applied_action")``; ``pixels_hw`` adds
-    ``"pixels"`` ``[H, W, 3]`` uint8.
-    """
-    f32, f64 = torch.float32, torch.float64
-    lim = torch.as_tensor(np.asarray(joint_limits), dtype=f32)
-    flag = lambda: Binary(n=1, shape=(1,), dtype=torch.bool)  # noqa: E731
-    nf, ne, na = len(FINGERS), BioTacModel.num_electrodes, BioTacModel.pac_samples
-    counts = lambda *shape: Bounded(low=0.0, high=4095.0, shape=shape, dtype=f32)  # noqa: E731
-    obs = Composite(
-        tactile=Composite(pdc=counts(nf), pac=counts(nf, na), electrodes=counts(nf, ne), tdc=counts(nf),
-                          tac=counts(nf)),
-        joints=Composite(pos=Unbounded(shape=(3,), dtype=f32), vel=Unbounded(shape=(3,), dtype=f32)),
-        state=Composite(binder_markers=Unbounded(shape=(3,), dtype=f32),
-                        binder_marker_yz=Unbounded(shape=(3, 2), dtype=f32),
-                        page_angle=Unbounded(shape=(1,), dtype=f32),
-                        pinch_pos=Unbounded(shape=(3,), dtype=f32)),
-        safety=Composite(applied_action=Bounded(low=lim[:, 0], high=lim[:, 1], shape=(3,), dtype=f32),
-                         clipped=flag(), unstable=flag()),
-        time=Composite(sim=Unbounded(shape=(1,), dtype=f64)),
-        meta=Composite(episode_seed=Unbounded(shape=(1,), dtype=torch.int64)),
-    )
-    if pixels_hw is not None:
-        obs["pixels"] = Bounded(low=0, high=255, shape=(int(pixels_hw[0]), int(pixels_hw[1]), 3), dtype=torch.uint8)
-    return {"observation": obs,
-            "action": Bounded(low=lim[:, 0], high=lim[:, 1], shape=(3,), dtype=f32),
-            "reward": Unbounded(shape=(1,), dtype=f32),
-            "done": Composite(done=flag(), terminated=flag(), truncated=flag())}
-
-
-def observation_leaves(spec: Composite) -> dict[tuple[str, ...], tuple[tuple[int, ...], np.dtype]]:
-    """Every leaf of an observation spec: key tuple -> (shape, numpy dtype)."""
-    out = {}
-    for key in spec.keys(True, True):
-        key = key if isinstance(key, tuple) else (key,)
-        leaf = spec[key]
-        out[key] = (tuple(leaf.shape), torch.empty((), dtype=leaf.dtype).numpy().dtype)
-    return out
-
-
-def assemble_observation(frame: dict, leaves: dict) -> dict:
-    """One observation frame (numpy values by key) -> a nested dict of tensors in the spec's shapes and dtypes.
-
-    Values are converted exactly as :func:`_write_frame` does into a rollout's buffers (numpy casting), so a
-    step-by-step rollout and :meth:`PageFlipEnv.rollout_targets` agree bit for bit."""
-    flat = {}
-    for key, (shape, dtype) in leaves.items():
-        arr = np.empty(shape, dtype=dtype)
-        arr[...] = frame[key]
-        flat[key] = torch.from_numpy(arr)
-    return _nest(flat)
-
-
-def _write_frame(buffers: dict, row: int, frame: dict) -> None:
-    for key, buf in buffers.items():
-        buf[row] = frame[key]
-
-
-def _nest(flat: dict) -> dict:
-    out: dict = {}
-    for key, value in flat.items():
-        node = out
-        for part in key[:-1]:
-            node = node.setdefault(part, {})
-        node[key[-1]] = value
-    return out
 
 
 def check_joint_targets(targets: np.ndarray, limits: np.ndarray, key: str = "action") -> None:
@@ -290,8 +214,8 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
 
     # ------------------------------------------------------------------ specs
     def _make_specs(self) -> None:
-        specs = page_flip_specs(self.joint_limits, pixels_hw=(self.world.render_height, self.world.render_width)
-                                if self.from_pixels else None)
+        specs = page_specs(self.joint_limits, pixels_hw=(self.world.render_height, self.world.render_width)
+                           if self.from_pixels else None)
         self.observation_spec = specs["observation"]
         self.action_spec = specs["action"]
         self.reward_spec = specs["reward"]
@@ -387,8 +311,9 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         ep.steps += 1
         return target, clipped, forces.T
 
-    def _frame(self, forces: np.ndarray | None, applied: np.ndarray, clipped: bool, unstable: bool) -> dict:
-        """One observation as numpy values by key (``forces`` ``[2, n_sub]``: the touch force per substep, N)."""
+    def _frame(self, forces: np.ndarray | None, applied: np.ndarray, clipped: bool, unstable: bool) -> Frame:
+        """One observation frame (:func:`~tactrl.envs._page_task.page_frame`; ``forces`` ``[2, n_sub]``: the touch
+        force per substep, N)."""
         d, ep = self._data, self._ep
         if unstable:  # never hand out garbage: repeat the last valid reading, NaN the ground truth
             reading = ep.last_reading
@@ -400,20 +325,12 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
             angle, yz, pinch = self.page_angle(), self.binder_marker_yz(), self.pinch_pose()
             markers = np.sqrt((yz * yz).sum(axis=1))
             qpos, qvel = d.qpos[self._qadr], d.qvel[self._dadr]
-        frame = {
-            ("tactile", "pdc"): reading.pdc, ("tactile", "pac"): reading.pac,
-            ("tactile", "electrodes"): reading.electrodes, ("tactile", "tdc"): reading.tdc,
-            ("tactile", "tac"): reading.tac,
-            ("joints", "pos"): qpos, ("joints", "vel"): qvel,
-            ("state", "binder_markers"): markers, ("state", "binder_marker_yz"): yz,
-            ("state", "page_angle"): angle, ("state", "pinch_pos"): pinch,
-            ("safety", "applied_action"): applied, ("safety", "clipped"): clipped, ("safety", "unstable"): unstable,
-            ("time", "sim"): d.time - ep.t0,
-            ("meta", "episode_seed"): ep.seed,
-        }
-        if self.from_pixels:
-            frame[("pixels",)] = self.render()
-        return frame
+        return page_frame(
+            {"pdc": reading.pdc, "pac": reading.pac, "electrodes": reading.electrodes, "tdc": reading.tdc,
+             "tac": reading.tac},
+            qpos, qvel, applied, {"clipped": clipped, "unstable": unstable}, d.time - ep.t0, ep.seed,
+            {"binder_markers": markers, "binder_marker_yz": yz, "page_angle": angle, "pinch_pos": pinch},
+            pixels=self.render() if self.from_pixels else None)
 
     def _truncates(self, unstable: bool) -> bool:
         return unstable or self._ep.steps >= self._episode_steps
@@ -424,7 +341,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         if seed is not None:
             self.sensor.seed(int(np.random.default_rng(seed).integers(2**63 - 1)))  # the units themselves
 
-    def _reset_world(self, tensordict: TensorDictBase | None = None) -> dict:
+    def _reset_world(self, tensordict: TensorDictBase | None = None) -> Frame:
         """Home pose, page gripped and settled, sensors at their loaded rest; the first frame (numpy)."""
         m, d, w = self._model, self._data, self.world
         ep = self._ep
@@ -453,8 +370,8 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         return self._frame(np.repeat(force[:, None], self._substeps, 1), ep.target, False, False)
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
-        frame = self._reset_world(tensordict)
-        return self._as_tensordict(frame, reset=True, truncated=False)
+        return step_output(self._reset_world(tensordict), self._leaves, reset=True, truncated=False,
+                           device=self.device)
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         action = check_action(tensordict.get("action", None), (3,), "action")
@@ -464,13 +381,8 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         unstable = reason is not None
         if unstable:
             log.warning("PageFlipEnv: truncating episode at step %d: MuJoCo instability (%s)", self._ep.steps, reason)
-        frame = self._frame(forces, target, clipped, unstable)
-        return self._as_tensordict(frame, reset=False, truncated=self._truncates(unstable))
-
-    def _as_tensordict(self, frame: dict, reset: bool, truncated: bool) -> TensorDict:
-        out = assemble_observation(frame, self._leaves)
-        self._episode_flags(out, reset, truncated)
-        return TensorDict(out, batch_size=[], device=self.device)
+        return step_output(self._frame(forces, target, clipped, unstable), self._leaves, reset=False,
+                           truncated=self._truncates(unstable), device=self.device)
 
     # ------------------------------------------------------------------ fast open-loop path
     def rollout_targets(self, targets: np.ndarray | torch.Tensor, reset_seed: int | None = None) -> TensorDict:
@@ -504,8 +416,8 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         if reset_seed is not None:
             seed_td = TensorDict({RESET_SEED_KEY: torch.tensor([int(reset_seed)], dtype=torch.int64)}, [])
         n = commands.shape[0]
-        buffers = {key: np.empty((n + 1, *shape), dtype=dtype) for key, (shape, dtype) in self._leaves.items()}
-        _write_frame(buffers, 0, self._reset_world(seed_td))
+        buffers = frame_buffers(self._leaves, n + 1)
+        write_frame(buffers, 0, self._reset_world(seed_td))
         steps = n
         truncated = False
         for t in range(n):
@@ -514,7 +426,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
             unstable = reason is not None
             if unstable:
                 log.warning("PageFlipEnv: truncating episode at step %d: MuJoCo instability (%s)", self._ep.steps, reason)
-            _write_frame(buffers, t + 1, self._frame(forces, target, clipped, unstable))
+            write_frame(buffers, t + 1, self._frame(forces, target, clipped, unstable))
             if self._truncates(unstable):
                 steps, truncated = t + 1, True
                 break
@@ -530,8 +442,8 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         nxt = {key: v[1:] for key, v in obs.items()}
         nxt.update({("reward",): torch.zeros(steps, 1, dtype=torch.float32), ("done",): done,
                     ("terminated",): false.clone(), ("truncated",): done.clone()})
-        out = TensorDict(_nest(root), batch_size=[steps], device=self.device)
-        out["next"] = TensorDict(_nest(nxt), batch_size=[steps], device=self.device)
+        out = TensorDict(nest(root), batch_size=[steps], device=self.device)
+        out["next"] = TensorDict(nest(nxt), batch_size=[steps], device=self.device)
         return out
 
     def mjcf_attachments(self) -> list[tuple[str, bytes, str]]:

@@ -113,3 +113,17 @@ def test_when_a_collection_resumes_expect_trajectory_ids_numbered_on_through_the
     assert ids(3) == [[0], [1], [2]]
     assert ids(3, done=CollectStats(pairs=10, episodes=2)) == [[2]]  # as the uninterrupted run's third episode
     assert ids(6, done=CollectStats(pairs=20, episodes=4), n_envs=2) == [[4, 5]]
+
+
+def test_when_a_ray_collection_resumes_expect_trajectory_ids_numbered_on_from_the_earlier_episodes():
+    from tensordict import TensorDict
+
+    from tactrl.data._ray import _numbered
+
+    # two rounds of 2 workers x 3 steps (flat, as RayCollector hands them over), after 4 earlier episodes;
+    # ids = episode index from the run's start, as the uninterrupted run and the local Collector number them
+    rounds = [TensorDict({TRAJ_KEY: torch.zeros(6, dtype=torch.int64)}, [6]) for _ in range(2)]
+    got = [b[TRAJ_KEY][:, 0].tolist() for b in _numbered(rounds, workers=2, episode_steps=3, first=4)]
+    assert got == [[4, 5], [6, 7]]
+    fresh = [TensorDict({TRAJ_KEY: torch.zeros(6, dtype=torch.int64)}, [6])]
+    assert [b[TRAJ_KEY][:, 0].tolist() for b in _numbered(fresh, workers=2, episode_steps=3)] == [[0, 1]]
