@@ -332,6 +332,17 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
             {"binder_markers": markers, "binder_marker_yz": yz, "page_angle": angle, "pinch_pos": pinch},
             pixels=self.render() if self.from_pixels else None)
 
+    def _physics_check(self) -> str | None:
+        """A step's physics gone wrong: MuJoCo's own warnings or non-finite state, or the binder off its support
+        (its centre below the support's top: it slid off the platform and falls, and D_markers would count the
+        fall as binder travel). ``None`` when all is well, else a one-line reason."""
+        reason = self._monitor.check()
+        if reason is None:
+            z = float(self._data.xpos[self._binder, 2])
+            if z < self.world.support_height_m:
+                reason = f"the binder fell off the support (centre at z = {z:.3f} m, support top {self.world.support_height_m} m)"
+        return reason
+
     def _truncates(self, unstable: bool) -> bool:
         return unstable or self._ep.steps >= self._episode_steps
 
@@ -377,7 +388,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         action = check_action(tensordict.get("action", None), (3,), "action")
         check_joint_targets(action[None], self.joint_limits, "action")
         target, clipped, forces = self._advance(action)
-        reason = self._monitor.check()
+        reason = self._physics_check()
         unstable = reason is not None
         if unstable:
             log.warning("PageFlipEnv: truncating episode at step %d: MuJoCo instability (%s)", self._ep.steps, reason)
@@ -422,7 +433,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         truncated = False
         for t in range(n):
             target, clipped, forces = self._advance(commands[t])
-            reason = self._monitor.check()
+            reason = self._physics_check()
             unstable = reason is not None
             if unstable:
                 log.warning("PageFlipEnv: truncating episode at step %d: MuJoCo instability (%s)", self._ep.steps, reason)

@@ -235,6 +235,17 @@ def test_when_physics_blows_up_expect_truncation_with_a_flag(small, caplog):
     assert td["time", "sim"].item() == pytest.approx(first["time", "sim"].item() + small.world.step_s)
 
 
+def test_when_the_binder_falls_off_the_support_expect_truncation_with_the_unstable_flag(small, caplog):
+    small.reset()
+    qadr = small._binder_qadr  # the binder's free joint: x, y, z, quaternion
+    small.mj_data.qpos[qadr + 1] = 0.5  # past the support's edge (half-width 0.36 m)
+    small.mj_data.qpos[qadr + 2] = small.world.support_height_m - 0.05
+    with caplog.at_level(logging.WARNING):
+        td = _step(small, small.home_joints)["next"]
+    assert td["safety", "unstable"].item() and td["truncated"].item() and td["done"].item()
+    assert "binder fell off the support" in caplog.text
+
+
 @pytest.mark.parametrize("field,value", [("binder_mass_kg", -1.0), ("n_strips", 1), ("timestep_s", 0.0),
                                          ("page", "medium"), ("grasp_inset_m", 0.05), ("sheets", 0),
                                          ("sheet_hinge_damping_nms_per_rad", -1e-5)])
