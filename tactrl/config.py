@@ -322,7 +322,34 @@ def register_search_configs(cs: ConfigStore) -> None:
     cs.store(group="search", name="more_schema", node=MORESearchConfig)
     cs.store(group="search", name="cmaes_schema", node=CMAESSearchConfig)
 # ---- planning ----
-from .planning import MPCParams  # noqa: E402  (conf/planner/mpc.yaml; checked again by MPCParams.__post_init__)
+from .planning import ClosedLoopParams, MPCParams  # noqa: E402  (checked again by their __post_init__)
+
+
+@dataclass
+class MPCPlotsConfig:
+    """Plots of a run_mpc run (figs. 3.12, 3.13)."""
+
+    enabled: bool = True
+    episodes: int = 4  # episodes whose plans fig. 3.12 draws over the latent map
+
+
+@dataclass
+class RunMPCRecipeConfig:
+    """``conf/run_mpc.yaml``: the §3.4.6 closed loop on a trained world model and latent SVGP."""
+
+    checkpoint: str = MISSING  # a train_world_model run folder (its world model, and its latent GP by default)
+    latent_gp_run: str | None = None  # a train_latent_gp run on that world model instead
+    seed: int = 0  # start/goal pairs and env episodes
+    resume: bool = False  # continue after the last finished episode (hydra.run.dir=<run>)
+    threads: int | None = 1  # torch intra-op threads (1: best on a shared 2-core machine)
+    progress: bool = True
+    modes: list[str] | None = None  # planner modes run on the same pairs, e.g. [fast, exact]; None: planner.mode
+    env: Any = MISSING
+    planner: MPCParams = field(default_factory=MPCParams)
+    loop: ClosedLoopParams = field(default_factory=ClosedLoopParams)
+    plots: MPCPlotsConfig = field(default_factory=MPCPlotsConfig)
+    recorder: RecorderConfig = field(default_factory=RecorderConfig)
+    logger: LoggerConfig = field(default_factory=LoggerConfig)
 
 
 _REGISTERED = False
@@ -350,6 +377,7 @@ def register_configs() -> ConfigStore:
         register_search_configs(cs)  # search
         # ---- planning ----
         cs.store(group="planner", name="mpc_schema", node=MPCParams)
+        cs.store(name="run_mpc_schema", node=RunMPCRecipeConfig)
         _register_page_learning(cs)  # page learning (issue 9)
         _REGISTERED = True
     return cs
@@ -366,6 +394,9 @@ __all__ = [
     "CollectRecipeConfig",
     "LoggerConfig",
     "MPCParams",
+    "ClosedLoopParams",
+    "MPCPlotsConfig",
+    "RunMPCRecipeConfig",
     "RandomSectorsConfig",
     "RecorderConfig",
     "ReplayRecipeConfig",

@@ -16,3 +16,6 @@ from ._world_models import (CompareWorldModels, compare_world_model_runs, load_m
 
 __all__ += ["CompareWorldModels", "compare_world_model_runs", "load_model_frames", "train_latent_gp_run",
             "train_world_model_run"]
+from ._mpc_run import draw_pairs, load_planning_models, run_mpc_run
+
+__all__ += ["draw_pairs", "load_planning_models", "run_mpc_run"]

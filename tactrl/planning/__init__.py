@@ -5,17 +5,20 @@
 - :class:`LatentDynamics` from :func:`gp_dynamics` / :func:`latent_gp_dynamics` (a ``LatentSVGP``) or
   :func:`linear_gaussian_dynamics`.
 - :class:`ChanceConstrainedMPC` (eq. 3.15, ``exact`` or zero-order ``fast``), configured by :class:`MPCParams`.
+- :class:`ClosedLoopParams`: the §3.4.6 closed-loop protocol's settings (``recipes/run_mpc.py``).
 - :class:`MPCPolicy`: the planner as a TensorDict policy for TorchRL collectors (needs torch).
 """
 
 from ._dynamics import LatentDynamics, gp_dynamics, latent_gp_dynamics, linear_gaussian_dynamics
 from ._errors import PlannerConfigError, PlannerError, UnsupportedModelError
+from ._loop import ClosedLoopParams
 from ._export import ExportedSVGP, SVGPParameters, export_svgp
 from ._mpc import ChanceConstrainedMPC, ControlStats, Plan, PlanStatus
 from ._params import MPCParams
 
 __all__ = [
     "ChanceConstrainedMPC",
+    "ClosedLoopParams",
     "ControlStats",
     "ExportedSVGP",
     "LatentDynamics",

@@ -56,7 +56,9 @@ class MPCPolicy(TensorDictModuleBase):
         goal: the goal latent x_g [n_x] (or set later with :meth:`set_goal`, or per env via ``goal_key``).
         observation_key, action_key: TensorDict keys.
         applied_action_key: where the env reports the action it executed (used as the filter's previous
-            action; the policy's own last command where absent).
+            action; the policy's own last command where absent or ``None``). Use ``None`` for a world model
+            trained on the commanded action (``data.action_key=action``, the default), so the filter sees
+            what it was trained on.
         goal_key: optional per-env goal latent in the TensorDict [n_x].
         action_dtype: dtype of the written action (the env's action spec; float32 for ``CableEnv``).
     """
@@ -110,6 +112,38 @@ class MPCPolicy(TensorDictModuleBase):
         self._states[b] = self.encoder.init_filter(())
         self._prev[b] = np.zeros(self.planner.n_u)
 
+    def observe(self, tensordict: TensorDictBase) -> tuple[np.ndarray, np.ndarray]:
+        """Advance the filter on ``tensordict``'s observation without planning, e.g. while another controller
+        positions the gripper; the ``"action"`` it holds (zero where absent) is remembered as the command
+        about to be applied (the filter's previous action at the next step). Unbatched env only.
+
+        Writes ``("plan","latent")`` [n_x] and ``("plan","latent_cov")`` [n_x, n_x]; returns them (numpy).
+        """
+        if len(tensordict.batch_size):
+            raise PlannerConfigError(f"observe() takes one env's step (batch []), got {list(tensordict.batch_size)}",
+                                     key="tensordict.batch_size")
+        self._ensure(1)
+        obs = tensordict.get(self.observation_key)
+        times = tensordict.get(self.time_key, None)
+        is_init = tensordict.get("is_init", None)
+        fresh = (is_init is not None and bool(is_init.any())) or (
+            times is not None and float(times.reshape(-1)[0]) <= 0.0)
+        if fresh:
+            self._reset_env(0)
+        applied = tensordict.get(self.applied_action_key, None) if self.applied_action_key is not None else None
+        prev = self._prev[0] if (applied is None or fresh) else _numpy(applied).reshape(self.planner.n_u)
+        with torch.no_grad():
+            state, mean, cov = self.encoder.filter_step(
+                self._states[0], obs, torch.as_tensor(prev, dtype=obs.dtype, device=obs.device))
+        self._states[0] = state
+        x = _numpy(mean).reshape(self.planner.n_x)
+        S = _numpy(cov).reshape(self.planner.n_x, self.planner.n_x)
+        cmd = tensordict.get(self.action_key, None)
+        self._prev[0] = np.zeros(self.planner.n_u) if cmd is None else _numpy(cmd).reshape(self.planner.n_u)
+        tensordict.set(("plan", "latent"), torch.as_tensor(x, dtype=torch.float32))
+        tensordict.set(("plan", "latent_cov"), torch.as_tensor(S, dtype=torch.float32))
+        return x, S
+
     # ---- one step ----------------------------------------------------------------------------------------
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         batch = tensordict.batch_size
@@ -119,7 +153,7 @@ class MPCPolicy(TensorDictModuleBase):
         obs = flat.get(self.observation_key)
         times = flat.get(self.time_key, None)
         is_init = flat.get("is_init", None)
-        applied = flat.get(self.applied_action_key, None)
+        applied = flat.get(self.applied_action_key, None) if self.applied_action_key is not None else None
         goals = flat.get(self.goal_key, None) if self.goal_key is not None else None
         planner = self.planner
         N, nx, nu = planner.N, planner.n_x, planner.n_u

@@ -1,0 +1,33 @@
+"""Closed-loop latent MPC from touch (dissertation §3.4.6) on a trained world model and latent SVGP.
+
+    python recipes/run_mpc.py checkpoint=outputs/train_world_model/<date>/<time>
+    python recipes/run_mpc.py checkpoint=<run> modes=[fast,exact] loop.episodes=20
+    python recipes/run_mpc.py resume=true hydra.run.dir=<run>          # continue a killed run
+"""
+
+from __future__ import annotations
+
+import sys
+
+import hydra
+from hydra.core.hydra_config import HydraConfig
+from omegaconf import DictConfig
+
+from tactrl.config import ConfigError, register_configs
+from tactrl.data import run_mpc_run
+from tactrl.planning import PlannerConfigError
+
+register_configs()
+
+
+@hydra.main(config_path="../conf", config_name="run_mpc", version_base="1.3")
+def main(cfg: DictConfig) -> dict:
+    try:
+        return run_mpc_run(cfg, HydraConfig.get().runtime.output_dir)
+    except (ConfigError, PlannerConfigError) as err:  # a value out of range: one line naming the key
+        print(f"error: {err}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()
