@@ -352,6 +352,26 @@ class RunMPCRecipeConfig:
     logger: LoggerConfig = field(default_factory=LoggerConfig)
 
 
+@dataclass
+class PipelineStagesConfig:
+    """Per-stage overrides of ``recipes/cable_pipeline.py``, each a list of the stage recipe's own overrides
+    (``conf/collect.yaml``, ``train_world_model.yaml``, ``train_latent_gp.yaml``, ``run_mpc.yaml``)."""
+
+    collect: list[str] = field(default_factory=list)
+    world_model: list[str] = field(default_factory=list)
+    latent_gp: list[str] = field(default_factory=list)
+    mpc: list[str] = field(default_factory=list)
+
+
+@dataclass
+class CablePipelineRecipeConfig:
+    """``conf/cable_pipeline.yaml``: collect -> RSSM -> latent SVGP -> closed-loop MPC, stage by stage."""
+
+    seed: int = 0  # every stage's seed
+    resume: bool = False  # skip finished stages, resume the unfinished one from its checkpoints
+    stages: PipelineStagesConfig = field(default_factory=PipelineStagesConfig)
+
+
 _REGISTERED = False
 
 
@@ -378,6 +398,7 @@ def register_configs() -> ConfigStore:
         # ---- planning ----
         cs.store(group="planner", name="mpc_schema", node=MPCParams)
         cs.store(name="run_mpc_schema", node=RunMPCRecipeConfig)
+        cs.store(name="cable_pipeline_schema", node=CablePipelineRecipeConfig)
         _register_page_learning(cs)  # page learning (issue 9)
         _REGISTERED = True
     return cs
@@ -397,6 +418,8 @@ __all__ = [
     "ClosedLoopParams",
     "MPCPlotsConfig",
     "RunMPCRecipeConfig",
+    "CablePipelineRecipeConfig",
+    "PipelineStagesConfig",
     "RandomSectorsConfig",
     "RecorderConfig",
     "ReplayRecipeConfig",

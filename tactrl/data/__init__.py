@@ -19,3 +19,6 @@ __all__ += ["CompareWorldModels", "compare_world_model_runs", "load_model_frames
 from ._mpc_run import draw_pairs, load_planning_models, run_mpc_run
 
 __all__ += ["draw_pairs", "load_planning_models", "run_mpc_run"]
+from ._cable_pipeline import cable_pipeline_run
+
+__all__ += ["cable_pipeline_run"]

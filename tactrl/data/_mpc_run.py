@@ -52,6 +52,10 @@ EPISODES_FILE = "run_mpc_episodes.pt"
 SOLVING = (0, 1, 3, 4)  # PlanStatus values of steps that solved (or tried to): not FOLLOWING (2)
 
 
+def _err(message: str, key: str) -> ConfigError:
+    return ConfigError(f"{key}: {message}")
+
+
 # ---- start/goal pairs ---------------------------------------------------------------------------------------------
 def draw_pairs(workspace: Any, n: int, loop: LoopParams, seed: int) -> list[tuple[tuple[float, float], tuple[float, float]]]:
     """``n`` ((d0, alpha0), (d_g, alpha_g)) pairs (m, rad) drawn uniformly inside the workspace's margins,
@@ -61,7 +65,7 @@ def draw_pairs(workspace: Any, n: int, loop: LoopParams, seed: int) -> list[tupl
     a_lo = workspace.alpha_min + math.radians(loop.alpha_margin_deg)
     a_hi = workspace.alpha_max - math.radians(loop.alpha_margin_deg)
     if not (d_lo < d_hi and a_lo < a_hi):
-        raise ConfigError(f"the margins leave no workspace (d in [{d_lo:.3f}, {d_hi:.3f}] m, alpha in "
+        raise _err(f"the margins leave no workspace (d in [{d_lo:.3f}, {d_hi:.3f}] m, alpha in "
                           f"[{math.degrees(a_lo):.1f}, {math.degrees(a_hi):.1f}] deg)", key="loop.d_margin_m")
     pairs = []
     for _ in range(n):
@@ -71,7 +75,7 @@ def draw_pairs(workspace: Any, n: int, loop: LoopParams, seed: int) -> list[tupl
             if np.hypot(*(workspace.to_xy(*p) - workspace.to_xy(*q))) >= loop.min_separation_m:
                 break
         else:
-            raise ConfigError(f"no pair {loop.min_separation_m} m apart fits the workspace", key="loop.min_separation_m")
+            raise _err(f"no pair {loop.min_separation_m} m apart fits the workspace", key="loop.min_separation_m")
         pairs.append((p, q))
     return pairs
 
@@ -229,13 +233,13 @@ def _applied_action_key(model) -> Any:
 def check_run_mpc(c: dict, model, gp, env_world, params) -> None:
     """Agreement of the config with the models and the env, before anything runs (keys named)."""
     if int(gp.n_x) != int(model.latent_dim) or int(gp.n_u) != int(model.action_dim):
-        raise ConfigError(f"the latent GP maps (n_x={gp.n_x}, n_u={gp.n_u}), the world model has latent_dim="
+        raise _err(f"the latent GP maps (n_x={gp.n_x}, n_u={gp.n_u}), the world model has latent_dim="
                           f"{model.latent_dim}, action_dim={model.action_dim}", key="latent_gp_run")
     if float(params.max_speed_m_per_s) > float(env_world.max_speed_m_per_s) + 1e-12:
-        raise ConfigError(f"{params.max_speed_m_per_s} m/s exceeds the env's speed bound "
+        raise _err(f"{params.max_speed_m_per_s} m/s exceeds the env's speed bound "
                           f"env.world.max_speed_m_per_s={env_world.max_speed_m_per_s}", key="planner.max_speed_m_per_s")
     if int(model.action_dim) != 2:
-        raise ConfigError(f"the cable env's action is 2-D, the world model expects {model.action_dim}",
+        raise _err(f"the cable env's action is 2-D, the world model expects {model.action_dim}",
                           key="checkpoint")
 
 
@@ -250,7 +254,7 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     modes = list(c.get("modes") or [planner_cfg["mode"]])
     for m in modes:
         if m not in ("fast", "exact"):
-            raise ConfigError(f"each mode must be 'fast' or 'exact', got {m!r}", key="modes")
+            raise _err(f"each mode must be 'fast' or 'exact', got {m!r}", key="modes")
     base = MPCParams.from_mapping(planner_cfg)  # every planner key checked now, naming it
     if c.get("threads") is not None:
         torch.set_num_threads(int(c["threads"]))
@@ -262,7 +266,7 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     check_run_mpc(c, model, gp, world, base)
     need = loop.episode_steps_needed(base.horizon)
     if int(world.episode_steps) < need:
-        raise ConfigError(f"an episode needs up to {need} steps (3 positioning moves + the MPC's step cap), the env "
+        raise _err(f"an episode needs up to {need} steps (3 positioning moves + the MPC's step cap), the env "
                           f"ends episodes after {world.episode_steps}", key="env.world.episode_steps")
     run = RunDir(run_dir)
     pairs = draw_pairs(workspace, loop.episodes, loop, int(c["seed"]))
@@ -273,7 +277,7 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
             raise FileExistsError(f"{done_file} exists: pass resume=true to continue this run, or run in a new folder")
         saved = torch.load(done_file, weights_only=False)
         if saved.get("fingerprint") != _fingerprint(c, model, gp):
-            raise ConfigError(f"{done_file} was written by another configuration or model; run in a new folder",
+            raise _err(f"{done_file} was written by another configuration or model; run in a new folder",
                               key="resume")
         results.update(saved["results"])
     dyn = latent_gp_dynamics(gp)
@@ -339,7 +343,8 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
 def _fingerprint(c: dict, model, gp) -> dict:
     from ..models import state_hash
 
-    return {"loop": c["loop"], "planner": c["planner"], "modes": c.get("modes"), "seed": c["seed"],
+    loop = {k: v for k, v in c["loop"].items() if k != "episodes"}  # a resumed run may add episodes
+    return {"loop": loop, "planner": c["planner"], "modes": c.get("modes"), "seed": c["seed"],
             "env": c["env"], "world_model": state_hash(model), "latent_gp": state_hash(gp)}
 
 
