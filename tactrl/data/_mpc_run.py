@@ -128,7 +128,7 @@ class _Episode:
         ``settle_steps``; every frame is filtered. Returns the cable's (d, alpha) at the last settled frame
         and that frame's filtered latent q(o) [n_x] (the encoded touch there)."""
         w = self.env.world
-        vmax = 0.9 * float(w.max_speed_m_per_s)
+        vmax = min(float(loop.position_speed_m_per_s), float(w.max_speed_m_per_s))
         dt = float(w.step_s)
         for _ in range(loop.position_max_steps):
             xy = self.td.get(("state", "gripper_xy")).numpy().astype(np.float64)
@@ -238,6 +238,9 @@ def check_run_mpc(c: dict, model, gp, env_world, params) -> None:
     if float(params.max_speed_m_per_s) > float(env_world.max_speed_m_per_s) + 1e-12:
         raise _err(f"{params.max_speed_m_per_s} m/s exceeds the env's speed bound "
                           f"env.world.max_speed_m_per_s={env_world.max_speed_m_per_s}", key="planner.max_speed_m_per_s")
+    if float(c["loop"]["position_speed_m_per_s"]) > float(env_world.max_speed_m_per_s):
+        raise _err(f"exceeds the env's speed bound env.world.max_speed_m_per_s={env_world.max_speed_m_per_s}",
+                   key="loop.position_speed_m_per_s")
     if int(model.action_dim) != 2:
         raise _err(f"the cable env's action is 2-D, the world model expects {model.action_dim}",
                           key="checkpoint")

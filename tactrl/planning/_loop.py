@@ -26,6 +26,7 @@ class ClosedLoopParams:
     min_separation_m: float = 0.03  # start and goal at least this far apart
     position_tolerance_m: float = 0.002  # the privileged positioning controller stops this close to its target
     position_gain: float = 0.8  # fraction of the remaining (d, alpha) error it commands per step
+    position_speed_m_per_s: float = 0.03  # its speed cap: §3.4.2's 3 cm/s, the only speed the world model saw
     position_max_steps: int = 80  # steps per positioning move
     settle_steps: int = 5  # zero-velocity steps after each move (the gel relaxes, the filter settles)
 
@@ -43,6 +44,9 @@ class ClosedLoopParams:
             if not math.isfinite(v) or v < 0 or (positive and v == 0):
                 raise PlannerConfigError(f"must be finite and {'> 0' if positive else '>= 0'}, got {v!r}",
                                          key=f"loop.{k}")
+        if not (math.isfinite(float(self.position_speed_m_per_s)) and float(self.position_speed_m_per_s) > 0):
+            raise PlannerConfigError(f"must be finite and > 0, got {self.position_speed_m_per_s!r}",
+                                     key="loop.position_speed_m_per_s")
         if not 0 < float(self.position_gain) <= 1:
             raise PlannerConfigError(f"must lie in (0, 1], got {self.position_gain!r}", key="loop.position_gain")
 

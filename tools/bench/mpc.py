@@ -13,6 +13,11 @@ One model, one run, one JSON line per measurement:
   §3.4.6 (each iteration solves once and runs the plan until the goal tolerance is met or the plan ends),
   final latent error and, for the synthetic system, the physical error in d (mm) and α (deg).
 
+``--latent-gp RUN`` takes the latent SVGP of a ``train_latent_gp`` / ``train_world_model`` run (e.g. the
+pipeline's ``<run>/latent_gp``): solve times at latents drawn from its training data region, the gpytorch
+reference through ``LatentSVGP.predict_gpytorch``, and the closed loop on the GP's own predictive distribution
+(starts and goals drawn among the latents the world model saw: the inducing inputs' latent part).
+
 ``--model synthetic`` (default) fits a latent SVGP (100 inducing points, the CONTRACTS.md layout) to the
 cable-like polar system of ``tactrl.planning.testing`` and closes the loop on that true system. ``--model
 PATH`` takes an exported SVGP file (``ExportedSVGP.save``) with ``--input-scale``/``--input-shift``;
@@ -21,6 +26,7 @@ its closed loop samples the GP itself. Usage::
     .venv/bin/python tools/bench/mpc.py                  # both modes, 20 pairs, VM
     .venv/bin/python tools/bench/mpc.py --jit            # compiled (first run compiles, then cached)
     .venv/bin/python tools/bench/mpc.py --quick          # tiny sizes (what the test runs)
+    .venv/bin/python tools/bench/mpc.py --latent-gp outputs/cable_pipeline/<date>/<time>/latent_gp
 """
 
 from __future__ import annotations
@@ -92,14 +98,15 @@ def synthetic_model(system: PolarLatentSystem, args) -> tuple[ExportedSVGP, np.n
     return exported, shift, scale, gp
 
 
-def gpytorch_rollout_ms(gp, steps: int, repeats: int = 20) -> tuple[float, float]:
+def gpytorch_rollout_ms(gp, steps: int, repeats: int = 20, x0=None) -> tuple[float, float]:
     """Median wall and CPU ms of a 25-step mean rollout by gpytorch alone (the reference)."""
     import torch
 
-    x = torch.zeros(1, 2, dtype=torch.float64)
+    n_x = int(np.asarray(gp.input_shift).shape[0]) - 2
+    x = torch.zeros(1, n_x, dtype=torch.float64) if x0 is None else torch.as_tensor(x0, dtype=torch.float64).reshape(1, -1)
     u = torch.full((1, 2), 0.01, dtype=torch.float64)
-    shift = torch.as_tensor(gp.input_shift)
-    scale = torch.as_tensor(gp.input_scale)
+    shift = torch.as_tensor(gp.input_shift, dtype=torch.float64)
+    scale = torch.as_tensor(gp.input_scale, dtype=torch.float64)
     wall, cpu = [], []
     with torch.no_grad():
         for _ in range(repeats + 2):
@@ -107,7 +114,7 @@ def gpytorch_rollout_ms(gp, steps: int, repeats: int = 20) -> tuple[float, float
             xi = x
             for _ in range(steps):
                 z = (torch.cat([xi, u], dim=-1) - shift) / scale
-                xi = xi + gp.likelihood(gp.model(z)).mean.reshape(1, 2)
+                xi = xi + gp.likelihood(gp.model(z)).mean.reshape(1, n_x)
             wall.append(time.perf_counter() - t0)
             cpu.append(time.thread_time() - c0)
     return 1e3 * float(np.median(wall[2:])), 1e3 * float(np.median(cpu[2:]))
@@ -153,6 +160,7 @@ def closed_loop(planner: ChanceConstrainedMPC, step, pairs, max_iterations: int,
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", default="synthetic", help="'synthetic' or an ExportedSVGP file")
+    ap.add_argument("--latent-gp", default=None, help="a train_latent_gp / train_world_model run folder")
     ap.add_argument("--input-shift", type=float, nargs="*", default=None)
     ap.add_argument("--input-scale", type=float, nargs="*", default=None)
     ap.add_argument("--modes", default="fast,exact")
@@ -177,7 +185,25 @@ def main(argv: list[str] | None = None) -> int:
     logging.basicConfig(level=logging.ERROR)
     system = PolarLatentSystem()
     gp = None
-    if args.model == "synthetic":
+    trained = args.latent_gp is not None
+    if trained:
+        import torch
+
+        from tactrl.models import load_latent_gp
+        from tactrl.planning import latent_gp_dynamics
+
+        torch.set_num_threads(1)
+        lgp = load_latent_gp(args.latent_gp)
+        shift, scale = lgp.input_shift.numpy(), lgp.input_scale.numpy()
+        gp = lgp  # model / likelihood / input_shift / input_scale: what gpytorch_rollout_ms needs
+        dyn0 = latent_gp_dynamics(lgp)
+        exported = None
+        emit(figure="model", kind="latent_gp_run", path=str(args.latent_gp), inducing=lgp.num_inducing,
+             fingerprint=dyn0.fingerprint[:16])
+        # latents the GP saw: the latent part of its inducing inputs, mapped back to latent units
+        Z = lgp.model.variational_strategy.base_variational_strategy.inducing_points.detach().double()
+        seen = (Z.reshape(-1, Z.shape[-1])[:, :lgp.n_x].numpy() * scale[:lgp.n_x] + shift[:lgp.n_x])
+    elif args.model == "synthetic":
         exported, shift, scale, gp = synthetic_model(system, args)
 
         def step(x, u, rng):
@@ -187,9 +213,12 @@ def main(argv: list[str] | None = None) -> int:
         shift = np.asarray(args.input_shift) if args.input_shift else None
         scale = np.asarray(args.input_scale) if args.input_scale else None
         emit(figure="model", kind="exported", path=args.model, inducing=exported.num_inducing)
-    n_x = exported.n_out
-    dyn = gp_dynamics(exported, n_x, input_shift=shift, input_scale=scale)
-    if args.model != "synthetic":
+    if trained:
+        dyn, n_x = dyn0, dyn0.n_x
+    else:
+        n_x = exported.n_out
+        dyn = gp_dynamics(exported, n_x, input_shift=shift, input_scale=scale)
+    if args.model != "synthetic" or trained:
         def step(x, u, rng):  # the GP's own predictive distribution is the world
             m = np.asarray(dyn.mean(x, u)).reshape(-1)
             v = np.asarray(dyn.var(x, u)).reshape(-1)
@@ -197,16 +226,25 @@ def main(argv: list[str] | None = None) -> int:
 
     ref_wall = ref_cpu = None
     if gp is not None:
-        ref_wall, ref_cpu = gpytorch_rollout_ms(gp, args.horizon)
+        ref_wall, ref_cpu = gpytorch_rollout_ms(gp, args.horizon, x0=seen[0] if trained else None)
         emit(figure="gpytorch_rollout_ms", steps=args.horizon, unit="ms", median_wall=round(ref_wall, 3),
              median_cpu=round(ref_cpu, 3))
 
     rng = np.random.default_rng(args.seed + 1)
-    pairs = system.random_pairs(args.pairs, rng)
-    x0_t, goal_t = np.array([-0.5, 0.1]), np.array([0.4, -0.1])
+    if trained:  # starts and goals among the latents the GP saw, at least 0.5 latent units apart
+        idx = []
+        while len(idx) < args.pairs:
+            i, j = rng.choice(len(seen), 2, replace=False)
+            if np.linalg.norm(seen[i] - seen[j]) > 0.5:
+                idx.append((i, j))
+        pairs = (np.array([seen[i] for i, _ in idx]), np.array([seen[j] for _, j in idx]))
+        x0_t, goal_t = pairs[0][0], pairs[1][0]
+    else:
+        pairs = system.random_pairs(args.pairs, rng)
+        x0_t, goal_t = np.array([-0.5, 0.1]), np.array([0.4, -0.1])
     for mode in [m.strip() for m in args.modes.split(",") if m.strip()]:
-        params = dict(mode=mode, horizon=args.horizon, feedback_gain=[[args.gain, 0.0], [0.0, args.gain]],
-                      max_speed_m_per_s=system.max_speed_m_per_s, jit=args.jit, jit_flags=args.jit_flags.split(),
+        gain = [[args.gain if i == j else 0.0 for j in range(n_x)] for i in range(2)]
+        params = dict(mode=mode, horizon=args.horizon, feedback_gain=gain, max_speed_m_per_s=system.max_speed_m_per_s, jit=args.jit, jit_flags=args.jit_flags.split(),
                       cache_dir=args.cache_dir)
         t0 = time.perf_counter()
         planner = ChanceConstrainedMPC(dyn, MPCParams(**params))
@@ -244,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
                    median_iterations=float(np.median([r["iterations"] for r in res])),
                    median_final_error_latent=round(float(np.median(final_err)), 4),
                    failed_steps=int(sum(r["failures"] for r in res)), timing_failures=len(bad))
-        if args.model == "synthetic":
+        if args.model == "synthetic" and not trained:
             pol = np.array([system.to_polar(r["final"]) - system.to_polar(r["goal"]) for r in res])
             row.update(median_final_error_d_mm=round(float(np.median(np.abs(pol[:, 0]))) * 1e3, 2),
                        median_final_error_alpha_deg=round(math.degrees(float(np.median(np.abs(pol[:, 1])))), 2))
