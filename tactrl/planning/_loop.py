@@ -4,10 +4,11 @@ the offending key named. The loop itself (env, positioning, recording) is the ru
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 from ._errors import PlannerConfigError
+from ._params import settings_from_mapping
 
 
 @dataclass
@@ -61,11 +62,4 @@ class ClosedLoopParams:
     @classmethod
     def from_mapping(cls, cfg: Any) -> ClosedLoopParams:
         """From a dict / OmegaConf node; an unknown key fails naming it."""
-        if isinstance(cfg, cls):
-            return cfg
-        d = dict(cfg)
-        names = {f.name for f in fields(cls)}
-        for k in d:
-            if k not in names:
-                raise PlannerConfigError(f"unknown closed-loop setting (known: {sorted(names)})", key=f"loop.{k}")
-        return cls(**d)
+        return settings_from_mapping(cls, cfg, "loop")

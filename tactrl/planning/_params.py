@@ -117,14 +117,20 @@ class MPCParams:
     @classmethod
     def from_mapping(cls, cfg: Any) -> MPCParams:
         """From a dict / OmegaConf node; an unknown key fails naming it."""
-        if isinstance(cfg, cls):
-            return cfg
-        d = dict(cfg)
-        names = {f.name for f in fields(cls)}
-        for k in d:
-            if k not in names:
-                raise PlannerConfigError(f"unknown planner setting (known: {sorted(names)})", key=f"planner.{k}")
-        return cls(**{k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()})
+        return settings_from_mapping(cls, cfg, "planner")
+
+
+def settings_from_mapping(cls: type, cfg: Any, section: str) -> Any:
+    """``cls(**cfg)`` for a settings dataclass (``cfg`` a dict / OmegaConf node, or already a ``cls``); an
+    unknown key fails naming ``<section>.<key>``."""
+    if isinstance(cfg, cls):
+        return cfg
+    d = dict(cfg)
+    names = {f.name for f in fields(cls)}
+    for k in d:
+        if k not in names:
+            raise PlannerConfigError(f"unknown {section} setting (known: {sorted(names)})", key=f"{section}.{k}")
+    return cls(**{k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()})
 
 
 def _check_int(p: MPCParams, name: str, lo: int) -> None:
