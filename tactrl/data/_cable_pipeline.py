@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 from omegaconf import DictConfig, OmegaConf
 
-from ..config import ConfigError
+from ..config import ConfigError, validate_seed
 from ..runs import RunDir, atomic_write_json
 
 log = logging.getLogger(__name__)
@@ -69,6 +69,7 @@ def cable_pipeline_run(cfg: DictConfig, run_dir: str | Path,
     jobs = jobs or {"collect": collect_run, "world_model": train_world_model_run,
                     "latent_gp": train_latent_gp_run, "mpc": run_mpc_run}
     c = OmegaConf.to_container(cfg, resolve=True)
+    validate_seed(c)
     run = RunDir(run_dir)
     root = run.root.resolve()
     seed, resume = int(c["seed"]), bool(c["resume"])

@@ -41,7 +41,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs.utils import step_mdp
 from tqdm.auto import tqdm
 
-from ..config import ConfigError
+from ..config import ConfigError, validate_seed
 from ..planning import ClosedLoopParams as LoopParams
 from ..runs import RunDir, atomic_write_bytes
 
@@ -252,6 +252,7 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
 
     start_time, cpu0 = time.perf_counter(), time.process_time()
     c = OmegaConf.to_container(cfg, resolve=True)
+    validate_seed(c)
     loop = LoopParams.from_mapping(c["loop"])
     planner_cfg = dict(c["planner"])
     modes = list(c.get("modes") or [planner_cfg["mode"]])

@@ -145,7 +145,7 @@ def test_when_latent_gp_belongs_to_another_world_model_expect_mismatch_named(pip
 @pytest.mark.parametrize("override, key", [("loop.tolerance=0", "loop.tolerance"),
                                            ("env.world.episode_steps=100", "env.world.episode_steps"),
                                            ("planner.max_speed_m_per_s=0.08", "planner.max_speed_m_per_s"),
-                                           ("modes=[fast,slow]", "modes")])
+                                           ("modes=[fast,slow]", "modes"), ("seed=-1", "seed")])
 def test_when_a_setting_is_out_of_range_expect_its_key_named(pipeline, tmp_path, override, key):
     run, _ = pipeline
     with pytest.raises((ConfigError, PlannerConfigError), match=key.replace(".", r"\.")):
