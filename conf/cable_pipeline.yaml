@@ -28,3 +28,4 @@ stages:
     - eval.sequences=2000
   mpc:
     - loop.episodes=10
+    - planner.mode=exact             # §3.4.6's formulation; with whole plans it reached 20/20 goals, fast 14/20

@@ -21,7 +21,8 @@ env:
   world:
     episode_steps: 1000     # one episode holds 3 positioning moves and up to loop.max_iterations plans of 25 steps
 planner:
-  receding: plan            # §3.4.6: each MPC iteration sends the whole plan
+  receding: plan            # §3.4.6: each MPC iteration sends the whole plan (planner.mode=exact reaches more goals
+                            # this way: the fast mode's real-time iteration is made for receding=first)
   max_speed_m_per_s: 0.03   # the box |u_j| <= 0.03/sqrt(2): within the §3.4.2 3 cm/s the models were trained on
 recorder:
   file: run_mpc.mcap
