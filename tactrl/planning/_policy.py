@@ -132,17 +132,28 @@ class MPCPolicy(TensorDictModuleBase):
             self._reset_env(0)
         applied = tensordict.get(self.applied_action_key, None) if self.applied_action_key is not None else None
         prev = self._prev[0] if (applied is None or fresh) else _numpy(applied).reshape(self.planner.n_u)
-        with torch.no_grad():
-            state, mean, cov = self.encoder.filter_step(
-                self._states[0], obs, torch.as_tensor(prev, dtype=obs.dtype, device=obs.device))
-        self._states[0] = state
-        x = _numpy(mean).reshape(self.planner.n_x)
-        S = _numpy(cov).reshape(self.planner.n_x, self.planner.n_x)
+        x, S = self._filter(0, obs, prev)
         cmd = tensordict.get(self.action_key, None)
         self._prev[0] = np.zeros(self.planner.n_u) if cmd is None else _numpy(cmd).reshape(self.planner.n_u)
         tensordict.set(("plan", "latent"), torch.as_tensor(x, dtype=torch.float32))
         tensordict.set(("plan", "latent_cov"), torch.as_tensor(S, dtype=torch.float32))
         return x, S
+
+    def _filter(self, b: int, observation: torch.Tensor, prev: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Advance env ``b``'s filter; an observation or action the encoder rejects (non-finite: a dropped marker,
+        a sensor glitch) keeps the filter state and returns a NaN latent, which the planner answers with its
+        fallback or the safe stop (status in the TensorDict, a log line) instead of ending the mission."""
+        nx = self.planner.n_x
+        try:
+            with torch.no_grad():
+                state, mean, cov = self.encoder.filter_step(
+                    self._states[b], observation,
+                    torch.as_tensor(prev, dtype=observation.dtype, device=observation.device))
+        except ValueError as err:  # the encoders' input checks (tactrl.models.ModelError is a ValueError)
+            log.warning("env %d: the encoder rejected this step (%s): no latent, the planner falls back", b, err)
+            return np.full(nx, np.nan), np.full((nx, nx), np.nan)
+        self._states[b] = state
+        return _numpy(mean).reshape(nx), _numpy(cov).reshape(nx, nx)
 
     # ---- one step ----------------------------------------------------------------------------------------
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
@@ -173,12 +184,7 @@ class MPCPolicy(TensorDictModuleBase):
             if goal is None:
                 raise PlannerConfigError("no goal latent: pass goal=, call set_goal(), or give goal_key", key="goal")
             prev = self._prev[b] if (applied is None or fresh) else _numpy(applied[b]).reshape(nu)
-            with torch.no_grad():
-                state, mean, cov = self.encoder.filter_step(
-                    self._states[b], obs[b], torch.as_tensor(prev, dtype=obs.dtype, device=obs.device))
-            self._states[b] = state
-            x = _numpy(mean).reshape(nx)
-            S = _numpy(cov).reshape(nx, nx)
+            x, S = self._filter(b, obs[b], prev)
             u, plan = self._planners[b].control(x, goal, sigma0=S)
             self._prev[b] = u
             out["action"][b] = torch.as_tensor(u, dtype=self.action_dtype)

@@ -86,3 +86,29 @@ def test_loop_step_budget():
     assert p.episode_steps_needed(25) == 3 * 12 + 100 + 1
     with pytest.raises(PlannerConfigError, match="loop.toleranse"):
         ClosedLoopParams.from_mapping({"toleranse": 0.1})
+
+
+class CheckingEncoder(RecordingEncoder):
+    """Rejects a non-finite observation as the world models' filter_step does (a ValueError naming it)."""
+
+    def filter_step(self, state, observation, prev_action):
+        if not torch.isfinite(observation).all():
+            raise ValueError("observation: non-finite observation given to filter_step")
+        return super().filter_step(state, observation, prev_action)
+
+
+def test_when_the_encoder_rejects_a_frame_expect_a_safe_stop_not_a_crash():
+    from tactrl.planning import PlanStatus
+
+    dyn = linear_gaussian_dynamics(np.eye(2), 10 * np.eye(2), noise_var=[1e-4, 1e-4])
+    enc = CheckingEncoder()
+    policy = MPCPolicy(ChanceConstrainedMPC(dyn, {"horizon": 5}), enc, goal=[0.1, 0.0], applied_action_key=None)
+    policy(_td(0.0, [0.0, 0.0]))
+    bad = _td(0.2, [np.nan, 0.0])
+    td = policy(bad)
+    assert int(td["plan", "status"]) == PlanStatus.SAFE_STOP
+    assert torch.equal(td["action"], torch.zeros(2))
+    assert len(enc.calls) == 1  # the rejected frame left the filter state as it was
+    td = policy(_td(0.4, [0.05, 0.0]))  # the next good frame plans again
+    assert int(td["plan", "status"]) in (PlanStatus.SOLVED, PlanStatus.ITERATION_LIMIT, PlanStatus.FALLBACK)
+    assert torch.isfinite(td["action"]).all()
