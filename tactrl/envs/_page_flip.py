@@ -338,9 +338,9 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         fall as binder travel). ``None`` when all is well, else a one-line reason."""
         reason = self._monitor.check()
         if reason is None:
-            z = float(self._data.xpos[self._binder, 2])
-            if z < self.world.support_height_m:
-                reason = f"the binder fell off the support (centre at z = {z:.3f} m, support top {self.world.support_height_m} m)"
+            z, top = float(self._data.xpos[self._binder, 2]), float(self.world.support_height_m)
+            if z < top:
+                reason = f"the binder fell off the support (centre at z = {z:.3f} m, support top {top} m)"
         return reason
 
     def _truncates(self, unstable: bool) -> bool:
