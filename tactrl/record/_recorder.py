@@ -35,6 +35,7 @@ import torch
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from tensordict import TensorDictBase
 
+from .._signals import pass_on
 from ._errors import RecorderClosedError, RecordingError, ShapeMismatchError
 from ._provenance import git_revision, mjcf_files, tactrl_version
 from ._schema import (
@@ -177,16 +178,7 @@ def _on_signal(signum: int, frame) -> None:
             log.warning("%s: closing the recording on %s", r.path, signal.Signals(signum).name)
             r.close("signal")
     if not mine:
-        _pass_on(signum, frame, prev)
-
-
-def _pass_on(signum: int, frame, prev) -> None:
-    if callable(prev):
-        prev(signum, frame)
-    elif prev == signal.SIG_DFL:
-        signal.signal(signum, signal.SIG_DFL)
-        _SAVED.pop(signum, None)
-        os.kill(os.getpid(), signum)
+        pass_on(signum, frame, prev, _SAVED)
 
 
 def _register(rec: Recorder) -> None:
@@ -215,7 +207,7 @@ class Recorder:
     """Write TensorDicts to an MCAP file (a context manager; also closes on SIGINT/SIGTERM).
 
     Args:
-        path: the ``.mcap`` file (parent folders are made; an existing file is replaced).
+        path: the ``.mcap`` file (parent folders are made; an existing file is refused, see ``overwrite``).
         chunk_size: bytes of messages per chunk, before compression (a SIGKILL loses the open chunk).
         compression: ``"zstd"``, ``"lz4"`` or ``"none"``.  crc: write chunk, data and summary CRCs.
         chunked: ``False`` writes bare messages (no compression).
@@ -353,7 +345,7 @@ class Recorder:
                 _unregister(self)  # idempotent; restores the handlers once no recorder is open
             pending, self._pending_signal = self._pending_signal, None
             if pending is not None and self._closed:
-                _pass_on(*pending)
+                pass_on(*pending, _SAVED)
 
     def _channel(self, role: str, key: Key, t: torch.Tensor) -> _Channel:
         shape = tuple(int(s) for s in t.shape[2:])
