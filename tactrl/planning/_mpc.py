@@ -317,6 +317,9 @@ class ChanceConstrainedMPC:
             lbg[self._rows_u] = lo_t / self.u_scale
             ubg[self._rows_u] = hi_t / self.u_scale
         solver = self.solver if warm else self.cold_solver
+        # the guess inside the bounds: the fixed initial state (lbx = ubx = the filtered latent) then holds at every
+        # iterate, also after a damped SQP step ending at the iteration limit, and RTI linearises at the current state
+        w0 = np.clip(w0, lbx, ubx)
         res = solver(x0=w0, p=p, lbx=lbx, ubx=ubx, lbg=lbg, ubg=ubg, lam_x0=lam_x0, lam_g0=lam_g0)
         self.stats.solves += 1
         if res.verdict == "fail":

@@ -149,9 +149,6 @@ class NLPSolver:
 
     def __call__(self, *, x0: np.ndarray, p: np.ndarray, lbx: np.ndarray, ubx: np.ndarray, lbg: np.ndarray,
                  ubg: np.ndarray, lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> SolveResult:
-        # the guess inside the bounds: the fixed initial state (lbx = ubx = the filtered latent) then holds at every
-        # iterate, also after a damped (line-search) step that ends at the iteration limit
-        x0 = np.clip(x0, lbx, ubx)
         args = {"x0": x0, "p": p, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg}
         if lam_x0 is not None:
             args["lam_x0"] = lam_x0
@@ -213,7 +210,6 @@ class RTISolver:
                  ubg: np.ndarray, lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> SolveResult:
         t0 = time.perf_counter()
         n = len(x0)
-        x0 = np.clip(x0, lbx, ubx)  # linearise at the current state (the shifted guess's first state is stale)
         try:
             if self._H is None or self._H[0] != p.tobytes():
                 self._H = (p.tobytes(), self.hess(x0, p, 1.0, self._lam_g0))
