@@ -16,11 +16,12 @@ The handler before ours is kept for as long as ours is in the chain, so it is al
 from __future__ import annotations
 
 import logging
-import os
 import signal
 import threading
 import weakref
 from typing import Any
+
+from .._signals import pass_on
 
 log = logging.getLogger(__name__)
 SIGNALS = (signal.SIGINT, signal.SIGTERM)
@@ -36,17 +37,7 @@ def _on_signal(signum: int, frame) -> None:
             env.emergency_stop(f"{name} received")
         except Exception:  # stopping the others (and passing the signal on) matters more
             log.exception("stopping the robot on %s failed", name)
-    _pass_on(signum, frame, _SAVED.get(signum, signal.SIG_DFL))
-
-
-def _pass_on(signum: int, frame, prev: Any) -> None:
-    """Act as the handler before ours would have: call it, or the default action (SIG_IGN / None: nothing)."""
-    if callable(prev):
-        prev(signum, frame)
-    elif prev == signal.SIG_DFL:
-        signal.signal(signum, signal.SIG_DFL)
-        _SAVED.pop(signum, None)
-        os.kill(os.getpid(), signum)
+    pass_on(signum, frame, _SAVED.get(signum, signal.SIG_DFL), _SAVED)
 
 
 def register(env: Any) -> None:
