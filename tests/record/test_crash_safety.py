@@ -82,7 +82,10 @@ def test_sigkill_at_a_random_moment_loses_at_most_the_open_chunk(tmp_path, seed,
     lost = info["lost"]
     assert info["status"] == "recoverable" and lost["step_s"] == pytest.approx(0.2)
     assert lost["steps_readable"] == transitions
-    assert transitions <= steps <= transitions + lost["steps"] + lost["open_chunk_steps_max"] + 1
+    # ``steps`` is the child's last report, written after each write: the write in flight when the kill came can
+    # already be on disk (a flush_s flush) without being reported, so at most one transition more is readable
+    assert transitions <= steps + 1
+    assert steps <= transitions + lost["steps"] + lost["open_chunk_steps_max"] + 1
     assert lost["open_chunk_seconds_max"] == pytest.approx(lost["open_chunk_steps_max"] * 0.2)
     spec = importlib.util.spec_from_file_location("mcap_info", ROOT / "tools" / "mcap_info.py")
     mcap_info = importlib.util.module_from_spec(spec)
