@@ -11,7 +11,11 @@ unless a figure says "noisy":
   d x alpha grid of rest poses (d levels = tension levels) plus sector-policy episodes (§3.4.2);
 - ``decode_r2``: R^2 of (d, alpha) decoded from the noise-free field on held-out episodes by a linear
   map (ridge), by k-NN (k = 5) and by a small MLP, trained on other episodes, and by a linear map from
-  the field's first two principal components (``linear_pca2``: the best a linear 2-D latent can do);
+  the field's first two principal components (``linear_pca2``: the best a linear 2-D latent can do) and
+  a k-NN on those same two numbers (``knn_pca2``);
+- ``decode_r2_resolvable_linear`` / ``_knn``: noise-free, a linear (least-squares) and a k-NN decode from the
+  same input, the principal components whose std exceeds the tracker's noise (what a tracker resolves);
+  the decode plot also shows the linear decode's R^2 against the number of components it is given;
 - ``decode_r2_noisy``: the same ridge and k-NN decodes with the default noise on;
 - ``knn_r2_noisy``: k-NN R^2 of (d, alpha, tension) with the default noise on (held-out episodes);
 - ``alpha_resolution``: 260-D distance between the rest fields of neighbouring alpha grid points at the
@@ -237,6 +241,34 @@ def linear_pca2_r2(x_tr, y_tr, x_te, y_te) -> np.ndarray:
     return ridge_r2((x_tr - mu) @ axes[:, :2], y_tr, (x_te - mu) @ axes[:, :2], y_te)
 
 
+def resolvable_components(x_tr: np.ndarray, noise_std_mm: float) -> int:
+    """How many principal components of the training fields ``[N, D]`` have a std above the tracker noise (mm).
+
+    Those are the directions a tracker with per-coordinate noise ``noise_std_mm`` resolves; the rest carry
+    less signal per frame than one noise draw.
+    """
+    evals, _ = _principal_axes(x_tr)
+    return int((np.sqrt(evals / len(x_tr)) > noise_std_mm).sum())
+
+
+def subspace_r2(x_tr, y_tr, x_te, y_te, k: int) -> dict[str, np.ndarray]:
+    """Linear (least squares) and k-NN decodes R^2 ``[K]`` from the same input: the first ``k`` principal
+    components of the training fields (the noise-free field restricted to what a tracker resolves)."""
+    mu = x_tr.mean(0)
+    _, axes = _principal_axes(x_tr)
+    p_tr, p_te = (x_tr - mu) @ axes[:, :k], (x_te - mu) @ axes[:, :k]
+    return {"linear": ridge_r2(p_tr, y_tr, p_te, y_te, rel_lambda=1e-10), "knn": knn_r2(p_tr, y_tr, p_te, y_te)}
+
+
+def linear_r2_by_components(x_tr, y_tr, x_te, y_te, ks) -> tuple[np.ndarray, np.ndarray]:
+    """Linear decode R^2 ``[len(ks), K]`` from the first k principal components, and their stds ``[len(ks)]`` (mm)."""
+    mu = x_tr.mean(0)
+    evals, axes = _principal_axes(x_tr)
+    p_tr, p_te = (x_tr - mu) @ axes, (x_te - mu) @ axes
+    r2 = np.stack([ridge_r2(p_tr[:, :k], y_tr, p_te[:, :k], y_te, rel_lambda=1e-10) for k in ks])
+    return r2, np.sqrt(evals[np.asarray(ks) - 1] / len(x_tr))
+
+
 def decode_split(train: dict, test: dict, keys: int = 2) -> tuple[np.ndarray, ...]:
     """Flatten episodes into (x_tr, y_tr, x_te, y_te); ``keys`` state columns (2: d, alpha; 3: + tension)."""
     def flat(r):
@@ -261,16 +293,23 @@ def measure(n_d: int, n_alpha: int, episodes: int, test_episodes: int, steps: in
                                         train["fields"].reshape(-1, train["fields"].shape[-1])]))
     split = decode_split(train, test)
     groups = episode_groups(train)
-    decode = {"ridge": ridge_r2(*split, groups=groups), "knn": knn_r2(*split), "linear_pca2": linear_pca2_r2(*split)}
+    decode = {"ridge": ridge_r2(*split, groups=groups), "knn": knn_r2(*split), "linear_pca2": linear_pca2_r2(*split),
+              "knn_pca2": subspace_r2(*split, 2)["knn"]}
     if mlp:
         decode["mlp"] = mlp_r2(*split)
+    noise_std = GelSightParams().noise_std_mm
+    k_res = resolvable_components(split[0], noise_std)
+    resolvable = {"components": k_res, "noise_std_mm": noise_std, **subspace_r2(*split, k_res)}
+    ks = np.unique(np.r_[np.arange(1, 13), np.geomspace(13, split[0].shape[1], 8).astype(int)])
+    by_k, std_k = linear_r2_by_components(*split, ks)
     noisy_train = rollouts(make_env(False, steps, seed), episodes, steps, policy_seed=seed)
     noisy_test = rollouts(make_env(False, steps, seed + 1000), test_episodes, steps, policy_seed=seed + 1000)
     noisy = decode_split(noisy_train, noisy_test, keys=3)
     knn_noisy = knn_r2(*noisy)
     decode_noisy = {"ridge": ridge_r2(*noisy, groups=episode_groups(noisy_train))[:2], "knn": knn_noisy[:2]}
     return {
-        "pca": pca, "decode": decode, "decode_noisy": decode_noisy, "knn_noisy": knn_noisy,
+        "pca": pca, "decode": decode, "decode_resolvable": resolvable, "decode_noisy": decode_noisy,
+        "knn_noisy": knn_noisy, "linear_by_components": {"k": ks, "r2": by_k, "std_mm": std_k},
         "alpha_resolution": alpha_resolution(grid),
         "alpha_resolution_by_d": [alpha_resolution(grid, i) for i in range(n_d)],
         "history": history(make_env(True, steps, seed)),
@@ -307,10 +346,11 @@ def _plots(res: dict, out: Path) -> None:
     fig.colorbar(im, ax=ax[2], label="mm")
     ax[2].set(xlabel="alpha (deg)", ylabel="d (m)", title="largest marker displacement at rest")
     noisy = res["_data"]["noisy_train"]
-    t = 0.2 * np.arange(1, 151)
-    ax[3].step(t, 1e3 * noisy["action"][0, :150, 0], "--", where="post", label="commanded")
-    ax[3].step(t, 1e3 * noisy["applied"][0, :150, 0], "-", where="post", label="executed")
-    for k in np.flatnonzero(noisy["bounded"][0, :150]):
+    n = min(150, noisy["action"].shape[1])
+    t = 0.2 * np.arange(1, n + 1)
+    ax[3].step(t, 1e3 * noisy["action"][0, :n, 0], "--", where="post", label="commanded")
+    ax[3].step(t, 1e3 * noisy["applied"][0, :n, 0], "-", where="post", label="executed")
+    for k in np.flatnonzero(noisy["bounded"][0, :n]):
         ax[3].axvspan(t[k] - 0.2, t[k], color="0.85", lw=0)
     ax[3].set(xlabel="t (s)", ylabel="v_x (mm/s)", title="noisy episode (grey: a bound acted)")
     ax[3].legend()
@@ -321,7 +361,7 @@ def _plots(res: dict, out: Path) -> None:
     test = res["_data"]["test"]
     train = res["_data"]["train"]
     x_tr, y_tr, x_te, y_te = decode_split(train, test)
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.8))
+    fig, ax = plt.subplots(1, 3, figsize=(14, 3.8))
     lin = ridge_predict(x_tr, y_tr, x_te, groups=episode_groups(train))
     idx = torch.cdist(torch.as_tensor(x_te), torch.as_tensor(x_tr)).topk(5, largest=False).indices.numpy()
     knn = y_tr[idx].mean(1)
@@ -330,6 +370,14 @@ def _plots(res: dict, out: Path) -> None:
         ax[i].plot(y_te[:, i] * scale, knn[:, i] * scale, ".", ms=2, label="k-NN")
         ax[i].set(xlabel=f"true {name}", ylabel=f"decoded {name}")
         ax[i].legend()
+    by_k = res["linear_by_components"]
+    for i, name in enumerate(("d", "alpha")):
+        ax[2].semilogx(by_k["k"], np.maximum(by_k["r2"][:, i], -0.5), "o-", ms=3, label=f"linear, {name}")
+    ax[2].axvline(res["decode_resolvable"]["components"] + 0.5, color="0.5", ls=":",
+                  label=f"components with std > tracker noise ({res['decode_resolvable']['noise_std_mm']} mm)")
+    ax[2].set(xlabel="first k principal components", ylabel="R^2 (held out; clipped at -0.5)",
+              title="linear decode from k components")
+    ax[2].legend(fontsize=7)
     fig.suptitle("held-out episodes, noise-free field")
     fig.tight_layout()
     fig.savefig(out / "realism_decode.png", dpi=120)
@@ -356,6 +404,11 @@ def main(argv: list[str] | None = None) -> None:
          "components": [round(float(v), 6) for v in res["pca"][:4]], "goal": "< 0.99"},
         *({"figure": f"decode_r2_{name}", "d": round(float(r2[0]), 4), "alpha": round(float(r2[1]), 4),
            "unit": "R^2 on held-out episodes, noise-free"} for name, r2 in res["decode"].items()),
+        *({"figure": f"decode_r2_resolvable_{name}", "d": round(float(res["decode_resolvable"][name][0]), 4),
+           "alpha": round(float(res["decode_resolvable"][name][1]), 4),
+           "components": res["decode_resolvable"]["components"],
+           "unit": "R^2 on held-out episodes, noise-free, from the principal components above the tracker noise"}
+          for name in ("linear", "knn")),
         *({"figure": f"decode_r2_{name}_noisy", "d": round(float(r2[0]), 4), "alpha": round(float(r2[1]), 4),
            "unit": "R^2 on held-out episodes, default noise"} for name, r2 in res["decode_noisy"].items()),
         {"figure": "knn_r2_noisy", "d": round(float(res["knn_noisy"][0]), 4),

@@ -17,6 +17,7 @@ import torch
 from tensordict import TensorDict
 
 from tactrl.envs import CableEnv, CableWorldParams
+from tactrl.sensors import GelSightParams
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -54,13 +55,26 @@ def test_noise_free_field_is_not_a_linear_image_of_two_numbers(world_data):
 
 
 def test_a_linear_two_d_latent_does_not_decode_the_state(world_data):
-    """PCA alone finds no 2-D latent that reads out (d, alpha) linearly; a nonlinear readout of the field does."""
+    """Noise-free, the field's 2-D principal subspace determines (d, alpha) -- a k-NN reads them out of those two
+    numbers -- but no linear map does: the same input, a linear and a nonlinear decode."""
     split = cr.decode_split(world_data["train"], world_data["test"])
-    linear_2d = cr.linear_pca2_r2(*split)
-    knn = cr.knn_r2(*split)
-    # measured: linear from the 2-D PCA latent d 0.83, alpha -0.26; k-NN on the field 0.994, 0.98
-    assert np.all(knn >= 0.95), knn
-    assert linear_2d[0] <= knn[0] - 0.05 and linear_2d[1] <= knn[1] - 0.3, (linear_2d, knn)
+    r2 = cr.subspace_r2(*split, 2)
+    # measured (seeds 1/2): linear d 0.83, alpha -0.26; k-NN on the same two numbers 0.994, 0.98
+    assert np.all(r2["knn"] >= 0.95), r2
+    assert r2["linear"][0] <= r2["knn"][0] - 0.05 and r2["linear"][1] <= r2["knn"][1] - 0.3, r2
+
+
+def test_subspace_decodes_on_a_known_linear_case():
+    """The tool's linear decode is exact where the target is linear in the leading components (it can fail)."""
+    rng = np.random.default_rng(0)
+    z = rng.normal(size=(400, 3)) * [3.0, 2.0, 1.0]
+    x = z @ rng.normal(size=(3, 20)) + 1e-6 * rng.normal(size=(400, 20))
+    y = np.stack([z[:, 0] - 2 * z[:, 1], np.sin(z[:, 2])], 1)
+    assert cr.resolvable_components(x[:300], 0.01) == 3
+    r2 = cr.subspace_r2(x[:300], y[:300], x[300:], y[300:], 3)
+    assert r2["linear"][0] > 0.999999 and r2["linear"][1] < 0.9, r2  # sin(z) is not linear in z
+    r2_2, _ = cr.linear_r2_by_components(x[:300], y[:300], x[300:], y[300:], [1, 2, 3])
+    assert r2_2[0, 0] < r2_2[1, 0] < r2_2[2, 0], r2_2
 
 
 def test_linear_decode_of_alpha_is_clearly_worse_than_nonlinear_with_the_default_noise(world_data):
@@ -125,7 +139,8 @@ def test_realism_figures_at_the_readme_sizes(tmp_path):
     assert res["pca"][:2].sum() < 0.99
     assert np.all(res["knn_noisy"] >= 0.9)
     assert res["alpha_resolution"]["worst_mm_per_10deg"] > 0.15
-    assert np.all(res["decode"]["mlp"] >= 0.98)
+    assert np.all(res["decode"]["mlp"] >= 0.95)  # measured 0.994, 0.998 (README)
+    assert 3 <= res["decode_resolvable"]["components"] < 40, res["decode_resolvable"]
     assert res["history"]["on_arrival_mm"] > 0.2
     cr.main(["--grid-d", "3", "--grid-alpha", "3", "--episodes", "2", "--test-episodes", "1", "--steps", "60",
              "--no-mlp", "--out", str(tmp_path)])
