@@ -147,6 +147,14 @@ def test_when_the_data_path_does_not_exist_expect_one_line_naming_the_key(recipe
     assert last.startswith("error: data.buffer") and "/nonexistent/buffer does not exist" in last
 
 
+def test_when_the_compare_sweep_has_a_missing_data_path_expect_one_line_and_no_traceback(recipe, tmp_path):
+    proc = recipe("compare_world_models", "-m", "data.buffer=/nonexistent/buffer", "hydra/launcher=basic",
+                  f"hydra.sweep.dir={tmp_path / 'sweep'}")
+    assert proc.returncode == 2, proc.stderr[-2000:]
+    assert "Traceback" not in proc.stderr
+    assert proc.stderr.count("error: data.buffer: /nonexistent/buffer does not exist") == 1, proc.stderr[-2000:]
+
+
 @pytest.mark.parametrize("content", ["own_summary", "collect_run"])
 def test_when_the_run_folder_is_not_a_model_run_expect_refusal_and_nothing_overwritten(tmp_path, cable_run, content):
     folder = tmp_path / "f"
