@@ -15,6 +15,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
+from ..envs import complete_recorded_cable_config
 from ..record import McapDataset, RecordingLossWarning, iter_episodes, read_meta, recording_files
 from ..runs import RunDir
 from ._buffers import TRAJ_KEY, save_buffer, sequence_buffer
@@ -82,7 +83,13 @@ def rerun_recordings(files: list[Path], max_episodes: int | None) -> dict[str, A
         meta = read_meta(f)
         if meta.config is None or "env" not in meta.config:
             raise ValueError(f"{f}: the recording has no embedded config with an env to rebuild")
-        env = instantiate(OmegaConf.create(meta.config["env"]), _convert_="object")
+        env_cfg = meta.config["env"]
+        if env_cfg.get("_target_") == "tactrl.envs.CableEnv":
+            env_cfg, filled = complete_recorded_cable_config(env_cfg)
+            if filled:
+                log.info("%s predates %s: re-run with the values that reproduce the world it was made in (%s)",
+                         f, ", ".join(filled), "tactrl.envs.PRE_REALISM_VALUES")
+        env = instantiate(OmegaConf.create(env_cfg), _convert_="object")
         if meta.config["env"].get("seed") is None and meta.config.get("seed") is not None:
             # the run seeded its env with the recipe's seed: that also fixes per-unit sensor draws
             # (e.g. BioTac electrode baselines); per-episode seeds, where recorded, then pick each episode

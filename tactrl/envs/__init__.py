@@ -2,7 +2,13 @@
 (``cable_specs`` / ``cable_frame``, ``page_specs`` / ``page_frame``) and turned into outputs by one mechanism
 (``observation_leaves``, ``step_output``), shared with :class:`tactrl.hardware.HardwareEnv`."""
 
-from ._cable import CableEnv, CableWorldParams, default_cable_scene
+from ._cable import (
+    PRE_REALISM_VALUES,
+    CableEnv,
+    CableWorldParams,
+    complete_recorded_cable_config,
+    default_cable_scene,
+)
 from ._cable_task import CABLE_SAFETY_FLAGS, CABLE_STATE_KEYS, cable_frame, cable_specs
 from ._page_flip import PageFlipEnv
 from ._page_pool import PageFlipRolloutPool
@@ -28,6 +34,7 @@ __all__ = [
     "PAGE_STATE_KEYS",
     "PAGE_TACTILE_KEYS",
     "PAGE_WIDTHS_M",
+    "PRE_REALISM_VALUES",
     "PageFlipEnv",
     "PageFlipRolloutPool",
     "PageWorldParams",
@@ -36,6 +43,7 @@ __all__ = [
     "cable_specs",
     "check_action",
     "coerce_params",
+    "complete_recorded_cable_config",
     "default_cable_scene",
     "default_page_scene",
     "episode_seed",

@@ -52,6 +52,39 @@ def default_cable_scene() -> Path:
     return Path(__file__).resolve().parent.parent / "assets" / "cable" / "scene.xml"
 
 
+# Keys the cable world gained with its realism model (executed motion, viscoelastic gel, load-dependent
+# patch), each with the value that switches it off. A recording whose embedded config lacks such a key was
+# made before the key existed, in a world that behaved as this value does: the old world is today's with
+# these values (its recordings re-run to deviation 0: tests/data/test_replay_old_world.py).
+PRE_REALISM_VALUES: dict[str, dict[str, Any]] = {
+    "world": {"motion_gain_std_frac": 0.0, "motion_heading_std_deg": 0.0, "motion_drift_std_frac": 0.0,
+              "motion_tracking_std_frac": 0.0, "motion_shake_frequency_hz": 0.0, "rig_pull_height_mm": 0.0,
+              "rig_wedge_load_ratio": 0.0},
+    "gelsight": {"load_dependent_patch": False, "elongation_per_shift": 0.0, "relaxation_ratio": 0.0},
+}
+
+
+def complete_recorded_cable_config(env_cfg: dict[str, Any]) -> tuple[dict[str, Any], list[str]]:
+    """A recorded CableEnv config with the keys it predates set to :data:`PRE_REALISM_VALUES`.
+
+    Returns ``(config, filled)``: a copy of ``env_cfg`` and the dotted names of the keys it was missing
+    (``[]`` for a recording of today's world). Keys the recording has are never changed.
+    """
+    out = dict(env_cfg)
+    filled = []
+    for group, values in PRE_REALISM_VALUES.items():
+        recorded = out.get(group)
+        if recorded is not None and not isinstance(recorded, dict):
+            continue  # a params object or a path: nothing to complete
+        section = dict(recorded or {})
+        for key, value in values.items():
+            if key not in section:
+                section[key] = value
+                filled.append(f"{group}.{key}")
+        out[group] = section
+    return out, filled
+
+
 @dataclass
 class CableWorldParams:
     """Physics, workspace and protocol of the cable world (units in the names)."""
