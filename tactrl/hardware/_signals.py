@@ -21,10 +21,9 @@ import threading
 import weakref
 from typing import Any
 
-from .._signals import pass_on
+from .._signals import install, pass_on, restore
 
 log = logging.getLogger(__name__)
-SIGNALS = (signal.SIGINT, signal.SIGTERM)
 _ENVS: "weakref.WeakSet[Any]" = weakref.WeakSet()
 _SAVED: dict[int, Any] = {}  # signum -> the handler before ours, while ours is in the chain
 _LOCK = threading.Lock()
@@ -43,25 +42,11 @@ def _on_signal(signum: int, frame) -> None:
 def register(env: Any) -> None:
     with _LOCK:
         _ENVS.add(env)
-        if threading.current_thread() is not threading.main_thread():
-            return  # only the main thread may install handlers (a worker thread's env relies on the watchdog)
-        for sig in SIGNALS:
-            if sig in _SAVED:
-                continue  # ours is in the chain already (on top, or under a handler that calls it)
-            cur = signal.getsignal(sig)
-            if cur is _on_signal or cur is signal.SIG_IGN or cur is None:
-                continue
-            _SAVED[sig] = cur
-            signal.signal(sig, _on_signal)
+        install(_on_signal, _SAVED)  # main thread only: a worker thread's env relies on the watchdog
 
 
 def unregister(env: Any) -> None:
     with _LOCK:
         _ENVS.discard(env)
-        if len(_ENVS) or threading.current_thread() is not threading.main_thread():
-            return
-        for sig, prev in list(_SAVED.items()):
-            if signal.getsignal(sig) is _on_signal:  # on top: put the one before back
-                signal.signal(sig, prev)
-                del _SAVED[sig]
-            # else a handler stacked on ours calls ours: keep ``prev`` so ours passes the signal on to it
+        if not len(_ENVS):
+            restore(_on_signal, _SAVED)

@@ -20,14 +20,17 @@ import json
 import logging
 import os
 import signal
+import subprocess
 import threading
 import time
 import warnings
 from collections.abc import Callable, Iterable, Mapping
 from contextlib import contextmanager
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
+from xml.etree import ElementTree
 
 import foxglove
 import numpy as np
@@ -35,9 +38,8 @@ import torch
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from tensordict import TensorDictBase
 
-from .._signals import pass_on
+from .._signals import install, pass_on, restore
 from ._errors import RecorderClosedError, RecordingError, ShapeMismatchError
-from ._provenance import git_revision, mjcf_files, tactrl_version
 from ._schema import (
     ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, Episode, TensorView, as_key,
     channel_metadata, tensor_head, to_wire, wire_schema,
@@ -46,6 +48,7 @@ from ._schema import (
 log = logging.getLogger(__name__)
 Key = tuple[str, ...]
 TRAJ_KEY: Key = ("collector", "traj_ids")  # same as tactrl.data.TRAJ_KEY (record sits below data)
+_BINARY = "application/octet-stream"
 _MEDIA = {".xml": "application/xml", ".json": "application/json", ".yaml": "application/yaml", ".txt": "text/plain"}
 _COMPRESSION = {"zstd": MCAPCompression.Zstd, "lz4": MCAPCompression.Lz4, "none": None}
 
@@ -130,23 +133,16 @@ class _Sink:
                                 profile="", calculate_chunk_crcs=crc, calculate_data_section_crc=crc,
                                 calculate_summary_section_crc=crc, calculate_attachment_crcs=crc)
         self.writer = foxglove.open_mcap(path, allow_overwrite=True, context=self.context, writer_options=opts)
-        self.channels: list[foxglove.Channel] = []
+        self.metadata, self.flush = self.writer.write_metadata, self.writer.flush  # flush: close the chunk, to the OS
 
     def channel(self, topic: str, schema: str, metadata: dict[str, str]) -> Callable[[bytes, int], None]:
-        ch = foxglove.Channel(topic, schema=foxglove.Schema(name=schema, encoding=ENCODING, data=SCHEMA_DATA),
-                              message_encoding=ENCODING, context=self.context, metadata=metadata)
-        self.channels.append(ch)
-        return ch.base.log  # the raw ``log(bytes, log_time)``: Channel.log adds type checks per message
-
-    def metadata(self, name: str, values: dict[str, str]) -> None:
-        self.writer.write_metadata(name, values)
+        # the raw ``log(bytes, log_time)``: Channel.log adds type checks per message
+        return foxglove.Channel(topic, schema=foxglove.Schema(name=schema, encoding=ENCODING, data=SCHEMA_DATA),
+                                message_encoding=ENCODING, context=self.context, metadata=metadata).base.log
 
     def attach(self, name: str, media_type: str, data: bytes) -> None:
         now = time.time_ns()
         self.writer.attach(log_time=now, create_time=now, name=name, media_type=media_type, data=data)
-
-    def flush(self) -> None:
-        self.writer.flush()  # closes the chunk and hands it to the OS
 
     def close(self) -> None:
         try:
@@ -154,6 +150,30 @@ class _Sink:
         finally:
             if self.server is not None:
                 self.server.stop()
+
+
+@lru_cache(maxsize=1)
+def _git_revision() -> dict[str, str]:
+    """``{"revision": sha or "unknown", "dirty": "true"/"false"/"unknown"}`` of the tactrl checkout."""
+    git = ["git", "-C", str(Path(__file__).resolve().parents[2])]
+    try:
+        rev, dirty = (subprocess.run(git + args, capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+                      for args in (["rev-parse", "HEAD"], ["status", "--porcelain", "--untracked-files=no"]))
+    except (OSError, subprocess.SubprocessError):
+        return {"revision": "unknown", "dirty": "unknown"}
+    return {"revision": rev, "dirty": str(bool(dirty)).lower()}
+
+
+def _mjcf_files(model_path: str | Path) -> list[Path]:
+    """``model_path`` and every file it ``<include>``s (recursively, relative to the including file)."""
+    seen: list[Path] = []
+    todo = [Path(model_path).resolve()]
+    while todo:
+        p = todo.pop(0)
+        if p not in seen and p.is_file():
+            seen.append(p)
+            todo += [(p.parent / i.get("file", "")).resolve() for i in ElementTree.parse(p).getroot().iter("include")]
+    return seen
 
 
 # ---------------------------------------------------------------- signals: one handler for every open recorder
@@ -167,40 +187,16 @@ def _on_signal(signum: int, frame) -> None:
     """Close every open recorder (waiting for a write in progress on another thread), then pass the signal
     on to the handler before ours. A recorder whose write or close this handler interrupted, on this very
     thread, is closed by that call as it returns, which then passes the signal on."""
-    prev, recs = _SAVED.get(signum, signal.SIG_DFL), list(_OPEN.values())
-    mine = [r for r in recs if r._owner == threading.get_ident()]
+    prev, me, recs = _SAVED.get(signum, signal.SIG_DFL), threading.get_ident(), list(_OPEN.values())
     for r in recs:
         r._pending_close = "signal"
-        if r in mine:
+        if r._owner == me:
             r._pending_signal = (signum, frame, prev)
     for r in recs:
-        if r not in mine:
-            log.warning("%s: closing the recording on %s", r.path, signal.Signals(signum).name)
-            r.close("signal")
-    if not mine:
+        log.warning("%s: closing the recording on %s", r.path, signal.Signals(signum).name)
+        r.close("signal")  # returns at once where the handler interrupted that recorder's own call
+    if all(r._owner != me for r in recs):
         pass_on(signum, frame, prev, _SAVED)
-
-
-def _register(rec: Recorder) -> None:
-    _OPEN[id(rec)] = rec
-    for sig in (signal.SIGINT, signal.SIGTERM) if threading.current_thread() is threading.main_thread() else ():
-        if sig in _SAVED:  # ours is in the chain already: on top, or under a handler stacked on it that calls it
-            continue
-        cur = signal.getsignal(sig)
-        if cur is not _on_signal and cur not in (signal.SIG_IGN, None):
-            _SAVED[sig] = cur
-            signal.signal(sig, _on_signal)
-
-
-def _unregister(rec: Recorder) -> None:
-    _OPEN.pop(id(rec), None)
-    if not _OPEN and threading.current_thread() is threading.main_thread():  # only the main thread may
-        for sig, prev in list(_SAVED.items()):
-            if signal.getsignal(sig) is _on_signal:  # on top: put the one before back
-                signal.signal(sig, prev)
-                del _SAVED[sig]
-            # else a handler stacked on ours since (e.g. a hardware env's) calls ours: keep ``prev``, so ours
-            # passes the signal on to it (and is put back on top, then restores it, when that handler goes)
 
 
 class Recorder:
@@ -212,8 +208,7 @@ class Recorder:
         compression: ``"zstd"``, ``"lz4"`` or ``"none"``.  crc: write chunk, data and summary CRCs.
         chunked: ``False`` writes bare messages (no compression).
         time_key: leaf holding seconds (``("time","sim")``); absent from the data: wall clock.
-        timeline: ``"episodes"`` (lay episodes end to end, ``episode_gap_s`` apart) or ``"absolute"``
-            (log_time = time key).
+        timeline: ``"episodes"`` or ``"absolute"`` (see the module docstring).
         multirate: key -> :class:`MultiRate` (or ``(axis, rate_hz)`` / ``{"axis", "rate_hz"}``).
         exclude: keys (or key prefixes) not to record.
         config: the run's resolved config (a mapping or ``DictConfig``) -> metadata ``tactrl.config``.
@@ -233,9 +228,6 @@ class Recorder:
         live: also serve every channel over Foxglove's WebSocket protocol on ``live_host:live_port``
             (Foxglove app: Open connection -> Foxglove WebSocket -> ``ws://localhost:8765``); a taken port
             raises :class:`RecordingError` naming it. ``live_port=0`` picks a free port (``live_url``).
-
-    ``write(td)`` takes a single step (batch ``[]``), a sequence ``[T]``, a batch of sequences ``[N, T]``
-    (row n is env n; a Collector's batch) or more leading dims (flattened into rows).
     """
 
     def __init__(self, path: str | Path, *, chunk_size: int = 64 * 1024, compression: str = "zstd",
@@ -266,10 +258,11 @@ class Recorder:
         self._streams: dict[int, _Stream] = {}
         self._warned: set[Key] = set()
         self._closed, self._live_host = False, live_host
-        self._lock = threading.Lock()     # held for the whole of write / end_episode / flush / close
-        self._owner: int | None = None    # thread id of the holder
-        self._pending_close: str | None = None  # a close asked for by a signal
-        self._pending_signal: tuple | None = None  # a signal whose handler interrupted our own write/close
+        self._lock = threading.Lock()  # held for the whole of write / end_episode / flush / close, by ``_owner``
+        # (a thread id); a close asked for by a signal, and a signal whose handler interrupted our own call:
+        self._owner: int | None = None
+        self._pending_close: str | None = None
+        self._pending_signal: tuple | None = None
         self._sink = self._open_sink(chunk_size, compression, crc, chunked,
                                      (live_host, int(live_port)) if live else None)
         try:
@@ -280,7 +273,8 @@ class Recorder:
             self._sink.close()
             raise
         if handle_signals:
-            _register(self)
+            _OPEN[id(self)] = self
+            install(_on_signal, _SAVED)
 
     def _open_sink(self, chunk_size, compression, crc, chunked, live):  # the seam tools/bench/recorder.py swaps
         return _Sink(self.path, chunk_size, compression, crc, chunked, live)
@@ -292,10 +286,12 @@ class Recorder:
         return None if server is None else f"ws://{self._live_host}:{server.port}"
 
     def _write_provenance(self, config, params, model_path, attachments, metadata, options) -> None:
-        git = git_revision()
+        import tactrl  # a stale editable install may import a namespace package (no __version__)
+
+        git = _git_revision()
         self._sink.metadata("tactrl", {
-            "tactrl_version": tactrl_version(), "git_revision": git["revision"], "git_dirty": git["dirty"],
-            "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+            "tactrl_version": str(getattr(tactrl, "__version__", "unknown")), "git_revision": git["revision"],
+            "git_dirty": git["dirty"], "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "time_key": "/".join(self.time_key or ()), "timeline": self.timeline, "torch": torch.__version__,
             "writer": f"foxglove-sdk {getattr(foxglove, '__version__', '')}".strip(),
             "multirate": json.dumps({"/".join(k): [v.axis, v.rate_hz, v.align] for k, v in self.multirate.items()}),
@@ -311,19 +307,16 @@ class Recorder:
         if params is not None:
             self._sink.attach("params.json", "application/json",
                               json.dumps(params, indent=2, sort_keys=True, default=str).encode())
-        if model_path is not None:
-            files = mjcf_files(model_path)
-            if not files:
-                raise RecordingError(f"model_path {model_path} is not a file", path=self.path)
-            for f in files:
-                name = f.relative_to(files[0].parent).as_posix() if f.is_relative_to(files[0].parent) else f.name
-                self._sink.attach(f"mjcf/{name}", "application/xml", f.read_bytes())
+        files = [] if model_path is None else _mjcf_files(model_path)
+        if model_path is not None and not files:
+            raise RecordingError(f"model_path {model_path} is not a file", path=self.path)
+        for f in files:
+            name = f.relative_to(files[0].parent).as_posix() if f.is_relative_to(files[0].parent) else f.name
+            self._sink.attach(f"mjcf/{name}", "application/xml", f.read_bytes())
         for item in attachments:
-            if isinstance(item, tuple):
-                self._sink.attach(str(item[0]), str(item[2]), bytes(item[1]))
-            else:
-                p = Path(item)
-                self._sink.attach(p.name, _MEDIA.get(p.suffix, "application/octet-stream"), p.read_bytes())
+            p = None if isinstance(item, tuple) else Path(item)
+            name, data, media = item if p is None else (p.name, p.read_bytes(), _MEDIA.get(p.suffix, _BINARY))
+            self._sink.attach(str(name), str(media), bytes(data))
 
     @contextmanager
     def _locked(self):
@@ -342,7 +335,9 @@ class Recorder:
             if self._pending_close is not None and not self._closed:
                 self.close(self._pending_close)
             if self._closed:
-                _unregister(self)  # idempotent; restores the handlers once no recorder is open
+                _OPEN.pop(id(self), None)
+                if not _OPEN:  # no recorder open: put the handlers before ours back
+                    restore(_on_signal, _SAVED)
             pending, self._pending_signal = self._pending_signal, None
             if pending is not None and self._closed:
                 pass_on(*pending, _SAVED)
@@ -357,42 +352,25 @@ class Recorder:
             return ch
         (schema, wire), mr = wire_schema(t.dtype), self.multirate.get(key)
         topic = ("/next/" if role == "next" else "/") + "/".join(key)
-        step_bytes = int(np.prod(shape, dtype=np.int64)) * wire.itemsize
-        axis, n, msg_shape, offsets, extra = None, 1, shape, (0,), {}
+        axis, offsets, extra = None, (0,), {}
         if mr is not None:
             if not -len(shape) <= mr.axis < len(shape):
                 raise ShapeMismatchError(f"multirate key {'/'.join(key)}: axis {mr.axis} is past the key's rank "
                                          f"{len(shape)} (per-step shape {list(shape)})", path=self.path, channel=topic)
             axis = mr.axis % len(shape)
-            n, msg_shape = shape[axis], shape[:axis] + shape[axis + 1:]
-            first = -(n - 1) if mr.align == "end" else 0
-            offsets = tuple(int(round((first + j) / mr.rate_hz * 1e9)) for j in range(n))
+            first = 0 if mr.align == "start" else 1 - shape[axis]
+            offsets = tuple(int(round((first + j) / mr.rate_hz * 1e9)) for j in range(shape[axis]))
             extra = dict(sample_axis=axis, rate_hz=mr.rate_hz)
-        nb = step_bytes // max(n, 1)
-        head = tensor_head(msg_shape, nb)
-        heads = [TensorView(sample=j).SerializeToString() + head for j in range(n)] if mr is not None else [head]
-        parts = tuple((h, off, j * nb, (j + 1) * nb) for j, (h, off) in enumerate(zip(heads, offsets)))
+        step_bytes = int(np.prod(shape, dtype=np.int64)) * wire.itemsize
+        nb = step_bytes // max(len(offsets), 1)
+        head = tensor_head(shape if axis is None else shape[:axis] + shape[axis + 1:], nb)
+        parts = tuple((TensorView(sample=j).SerializeToString() + head, off, j * nb, (j + 1) * nb)  # sample 0: b""
+                      for j, off in enumerate(offsets))
         logger = self._sink.channel(topic, schema, channel_metadata(key, role, t.dtype, shape, **extra))
-        ch = _Channel(key, topic, t.dtype, shape, axis, step_bytes, parts, sum(map(len, heads)) + step_bytes, logger)
+        ch = _Channel(key, topic, t.dtype, shape, axis, step_bytes, parts,
+                      sum(len(p[0]) for p in parts) + step_bytes, logger)
         self._channels[(role, key)] = ch
         return ch
-
-    def _leaves(self, td: TensorDictBase) -> tuple[dict[Key, torch.Tensor], dict[Key, torch.Tensor], bool]:
-        root: dict[Key, torch.Tensor] = {}
-        nxt: dict[Key, torch.Tensor] = {}
-        has_next = "next" in td.keys()
-        for key, v in td.items(include_nested=True, leaves_only=True):
-            key = (key,) if isinstance(key, str) else tuple(key)
-            k = key[1:] if has_next and key[0] == "next" else key
-            if any(k[:len(e)] == e or key[:len(e)] == e for e in self.exclude):
-                continue
-            if isinstance(v, torch.Tensor):
-                (root if k is key else nxt)[k] = v
-            elif key not in self._warned:
-                self._warned.add(key)
-                warnings.warn(f"Recorder {self.path}: key {key} is not a tensor ({type(v).__name__}); not recorded",
-                              stacklevel=4)
-        return root, nxt, has_next
 
     # ------------------------------------------------------------------ writing
     def __enter__(self) -> Recorder:
@@ -406,7 +384,8 @@ class Recorder:
             raise RecorderClosedError("the recorder is closed", path=self.path)
 
     def write(self, td: TensorDictBase) -> None:
-        """Record ``td`` (batch ``[]``, ``[T]``, ``[N, T]`` or more); see the module docstring."""
+        """Record ``td``: a single step (batch ``[]``), a sequence ``[T]``, a batch of sequences ``[N, T]`` (row n
+        is env n; a Collector's batch) or more leading dims (flattened into rows); see the module docstring."""
         with self._locked():
             self._write(td)
             if self.flush_s is not None and time.monotonic() - self._flushed_at >= self.flush_s:
@@ -421,8 +400,29 @@ class Recorder:
         n_rows, n_steps = td.shape
         if n_rows == 0 or n_steps == 0:
             return
-        root, nxt, has_next = self._leaves(td)
-        mode = "transitions" if has_next else "instants"
+        root, nxt, has_next = {}, {}, "next" in td.keys()
+        for key, v in td.items(include_nested=True, leaves_only=True):
+            key = (key,) if isinstance(key, str) else tuple(key)
+            k = key[1:] if has_next and key[0] == "next" else key
+            if any(k[:len(e)] == e or key[:len(e)] == e for e in self.exclude):
+                continue
+            if isinstance(v, torch.Tensor):
+                (root if k is key else nxt)[k] = v
+            elif key not in self._warned:
+                self._warned.add(key)
+                warnings.warn(f"Recorder {self.path}: key {key} is not a tensor ({type(v).__name__}); not recorded",
+                              stacklevel=3)
+
+        def wire(ch: _Channel, t: torch.Tensor) -> np.ndarray:  # [N, T, step_bytes]: multi-rate samples first
+            a = to_wire(t) if ch.axis is None else np.ascontiguousarray(np.moveaxis(to_wire(t), 2 + ch.axis, 2))
+            return a.reshape(n_rows, n_steps, -1).view(np.uint8)
+
+        def seconds_ns(t: torch.Tensor | None) -> np.ndarray | None:
+            sec = None if t is None else t.detach().to(torch.float64).reshape(n_rows, n_steps, -1)[..., 0].numpy()
+            if sec is not None and not np.isfinite(sec).all():
+                raise RecordingError(f"time key {self.time_key} holds non-finite values", path=self.path)
+            return None if sec is None else np.round(sec * 1e9).astype(np.int64)
+
         groups: dict[str, list] = {"state": [], "root": [], "next": []}  # role -> (channel, root, next) bytes
         for key in {**root, **nxt}:
             rt, nt = root.get(key), nxt.get(key)
@@ -431,10 +431,9 @@ class Recorder:
             if role == "state" and nt is not None and (nt.shape != rt.shape or nt.dtype != rt.dtype):
                 raise ShapeMismatchError(f"key {key}: root {list(rt.shape)} {rt.dtype} but next "
                                          f"{list(nt.shape)} {nt.dtype}", path=self.path, channel=ch.topic)
-            groups[role].append((ch, *[None if t is None else self._wire_bytes(ch, t, n_rows, n_steps) for t in (rt, nt)]))
+            groups[role].append((ch, *[None if t is None else wire(ch, t) for t in (rt, nt)]))
         signature = tuple(sorted(c.topic for g in groups.values() for c, _, _ in g))
-        times = [self._seconds_ns(d.get(self.time_key) if self.time_key else None, n_rows, n_steps)
-                 for d in (root, nxt)]
+        times = [seconds_ns(d.get(self.time_key) if self.time_key else None) for d in (root, nxt)]
         flags = [f for k in (("done",), ("terminated",), ("truncated",))
                  for f in [(nxt if has_next else root).get(k)] if f is not None]
         done = np.zeros((n_rows, n_steps), bool) if not flags else \
@@ -442,90 +441,67 @@ class Recorder:
         traj = root.get(TRAJ_KEY)
         traj = None if traj is None else traj.reshape(n_rows, n_steps, -1)[..., 0].numpy()
         for row in range(n_rows):
-            self._write_row(row, mode, groups, signature, times, done, traj, n_steps)
-
-    @staticmethod
-    def _wire_bytes(ch: _Channel, t: torch.Tensor, n_rows: int, n_steps: int) -> np.ndarray:
-        """``[N, T, step_bytes]`` uint8: each step's wire bytes, multi-rate samples first (one message each)."""
-        a = to_wire(t)
-        if ch.axis is not None:
-            a = np.ascontiguousarray(np.moveaxis(a, 2 + ch.axis, 2))
-        return a.reshape(n_rows, n_steps, -1).view(np.uint8)
-
-    def _seconds_ns(self, t: torch.Tensor | None, n_rows: int, n_steps: int) -> np.ndarray | None:
-        if t is None:
-            return None
-        sec = t.detach().to(torch.float64).reshape(n_rows, n_steps, -1)[..., 0].numpy()
-        if not np.isfinite(sec).all():
-            raise RecordingError(f"time key {self.time_key} holds non-finite values", path=self.path)
-        return np.round(sec * 1e9).astype(np.int64)
+            self._write_row(row, "transitions" if has_next else "instants", groups, signature, times, done, traj,
+                            n_steps)
 
     def _write_row(self, row: int, mode: str, groups, signature, times, done, traj, n_steps: int) -> None:
+        """Cut ``row`` into episode segments and write each, beginning a new episode where it does not continue
+        the stream's open one."""
         stream = self._streams.setdefault(row, _Stream())
-        transitions = mode == "transitions"
+        transitions, (rt, nt) = mode == "transitions", times
         cut = done[row, :-1].copy()  # episode ends inside the row: done flags, new trajectory ids ...
         if traj is not None:
             cut |= traj[row, 1:] != traj[row, :-1]
         if transitions:  # ... and (the lossless guard) a break in the chain of states
             for _, ra, na in groups["state"]:
                 cut |= (ra[row, 1:] != na[row, :-1]).any(-1)
-        elif times[0] is not None:
-            cut |= times[0][row, 1:] < times[0][row, :-1]
+        elif rt is not None:
+            cut |= rt[row, 1:] < rt[row, :-1]
         bounds = [0, *(np.flatnonzero(cut) + 1).tolist(), n_steps]
         for a, b in zip(bounds[:-1], bounds[1:]):
             cont = (a == 0 and stream.episode is not None and stream.signature == signature and stream.mode == mode
                     and (traj is None or stream.traj is None or int(traj[row, 0]) == stream.traj))
             if cont and transitions:
                 cont = all(ra[row, 0].tobytes() == stream.carry.get(c.key) for c, ra, _ in groups["state"])
-            elif cont and times[0] is not None:
-                cont = int(times[0][row, 0]) >= stream.last_ns - stream.base_ns
-            t_ns = self._instant_times(times, row, a, b, transitions)
+            elif cont and rt is not None:
+                cont = int(rt[row, 0]) >= stream.last_ns - stream.base_ns
+            if rt is None and nt is None:  # the log time of each instant written: a..b (transitions: a..b+1)
+                t_ns = np.full(b - a + transitions, time.time_ns(), dtype=np.int64)
+            elif not transitions:
+                t_ns = rt[row, a:b] if rt is not None else nt[row, a:b]
+            elif rt is None:
+                t_ns = np.concatenate([nt[row, a:a + 1], nt[row, a:b]])
+            else:
+                t_ns = np.concatenate([rt[row, a:b], (nt if nt is not None else rt)[row, b - 1:b]])
             if not cont:
-                self._begin(row, stream, mode, signature, None if traj is None else int(traj[row, a]),
-                            times[0] is None and times[1] is None, int(t_ns[0]), groups)
+                self._end_episode(row, "break")
+                t0, tid = int(t_ns[0]), None if traj is None else int(traj[row, a])
+                base = 0 if (rt is None and nt is None) or self.timeline == "absolute" else \
+                    self._timeline_ns + self._gap_ns - t0
+                stream = self._streams[row] = _Stream(self._next_episode, signature, mode, traj=tid, base_ns=base,
+                                                      last_ns=base + t0)
+                self._next_episode += 1
+                self.stats.episodes += 1
+                if base + t0 + min((c.parts[0][1] for g in groups.values() for c, _, _ in g if c.parts), default=0) < 0:
+                    raise RecordingError(f"log_time {base + t0} ns is before the epoch (time key {self.time_key}, "
+                                         f"timeline={self.timeline!r}); use timeline='episodes'", path=self.path)
+                self._marker(base + t0, Episode(episode=stream.episode, event="begin", stream=row, base_ns=base,
+                                                topics=list(signature), mode=mode, traj_id=-1 if tid is None else tid))
             self._write_segment(stream, cont and transitions, groups, t_ns, row, a, b)
             if done[row, b - 1]:
                 self._end_episode(row, "done")
 
-    def _instant_times(self, times, row: int, a: int, b: int, transitions: bool) -> np.ndarray:
-        rt, nt = times
-        if rt is None and nt is None:
-            return np.full(b - a + transitions, time.time_ns(), dtype=np.int64)
-        if not transitions:
-            return rt[row, a:b] if rt is not None else nt[row, a:b]
-        if rt is None:
-            return np.concatenate([nt[row, a:a + 1], nt[row, a:b]])
-        return np.concatenate([rt[row, a:b], (nt if nt is not None else rt)[row, b - 1:b]])
-
-    def _begin(self, row: int, stream: _Stream, mode: str, signature, traj: int | None, wall: bool, t0_ns: int,
-               groups) -> None:
-        if stream.episode is not None:
-            self._end_episode(row, "break")
-        base = 0 if (wall or self.timeline == "absolute") else self._timeline_ns + self._gap_ns - int(t0_ns)
-        stream.episode, stream.signature, stream.mode, stream.base_ns = self._next_episode, signature, mode, base
-        stream.step, stream.carry, stream.traj, stream.last_ns = -1, {}, traj, base + int(t0_ns)
-        self._next_episode += 1
-        self.stats.episodes += 1
-        log0 = base + int(t0_ns)
-        if log0 + min((c.parts[0][1] for g in groups.values() for c, _, _ in g if c.parts), default=0) < 0:
-            raise RecordingError(f"log_time {log0} ns is before the epoch (time key {self.time_key}, "
-                                 f"timeline={self.timeline!r}); use timeline='episodes'", path=self.path)
-        self._marker(log0, Episode(episode=stream.episode, event="begin", stream=row, base_ns=base,
-                                   topics=list(signature), mode=mode, traj_id=-1 if traj is None else traj))
-
     def _write_segment(self, stream: _Stream, cont: bool, groups, t_ns: np.ndarray, row: int, a: int, b: int) -> None:
         """Steps ``a..b-1`` of ``row`` (instant log times ``t_ns``) into the stream's open episode (``cont``: it
         continues a transition segment whose last instant, this one's instant 0, is written already)."""
-        transitions = stream.mode == "transitions"
         # per channel: the bytes of the instants it is written at, from instant j0 on. States at every instant
-        # (root[a], then next[a..b-1]); root-only keys where a transition starts, next-only where it ends
-        if transitions:
-            plan = [(c, na[row, a:b], 1) if cont else (c, np.concatenate([ra[row, a:a + 1], na[row, a:b]]), 0)
-                    for c, ra, na in groups["state"]]
-            plan += [(c, ra[row, a:b], 0) for c, ra, _ in groups["root"]] + \
-                    [(c, na[row, a:b], 1) for c, _, na in groups["next"]]
-        else:
-            plan = [(c, ra[row, a:b], 0) for c, ra, _ in groups["state"]]
+        # (root[a], then next[a..b-1]; instants: root[a..b-1]); root-only keys where a transition starts,
+        # next-only where it ends
+        plan = [(c, na[row, a:b], 1) if cont else
+                (c, ra[row, a:b] if na is None else np.concatenate([ra[row, a:a + 1], na[row, a:b]]), 0)
+                for c, ra, na in groups["state"]]
+        plan += [(c, ra[row, a:b], 0) for c, ra, _ in groups["root"]]
+        plan += [(c, na[row, a:b], 1) for c, _, na in groups["next"]]
         plan = [(c, memoryview(np.ascontiguousarray(v)).cast("B"), j0, len(v)) for c, v, j0 in plan]
         s0, base, n_msgs, n_bytes, last = stream.step + 1 - cont, stream.base_ns, 0, 0, 0
         last_off = max((p[1] for c, *_ in plan for p in c.parts[-1:]), default=0)
@@ -543,7 +519,7 @@ class Recorder:
         self.stats.payload_bytes += n_bytes
         stream.step, stream.last_ns = s0 + len(t_ns) - 1, base + int(t_ns[-1])
         self._timeline_ns = max(self._timeline_ns, last, stream.last_ns)
-        if transitions:
+        if stream.mode == "transitions":
             stream.carry = {c.key: mv[len(mv) - c.step_bytes:].tobytes() for c, mv, _, _ in plan[:len(groups["state"])]}
 
     def _marker(self, log_ns: int, event) -> None:
