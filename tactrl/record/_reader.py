@@ -1,12 +1,11 @@
 """Reading recordings back: one walk over mcap's ``StreamReader`` that keeps every intact chunk.
 
-mcap's seeking reader (``make_reader``) raises at the first chunk whose CRC fails, cannot read a file
-without a footer, and checks no summary CRC. So :func:`scan` walks the file with mcap's ``StreamReader``
-(chunks whole), decodes each chunk with mcap's ``breakup_chunk`` (a bad one is skipped with a warning),
-stops at a cut keeping every record before it, and skips chunks outside a time window undecompressed. On
-an 8 MB cable recording (50k messages) the walk takes 0.6 s, ``make_reader(...).iter_messages`` 1.4 s. A
-summary whose CRC checks out gives the channels up front; ``read_meta`` reads a finished file's metadata
-through mcap's index.
+mcap's seeking reader (``make_reader``) raises at the first chunk whose CRC fails, cannot read a file without
+a footer, and checks no summary CRC; so :func:`scan` walks the file with mcap's ``StreamReader`` (chunks
+whole) and decodes each chunk with mcap's ``breakup_chunk`` itself, only to skip a bad chunk (with a warning)
+and to stop at a cut keeping every record before it; chunks outside a time window stay undecompressed. On an
+8 MB cable recording (50k messages) the walk takes 0.6 s, ``make_reader(...).iter_messages`` 1.4 s. A summary
+whose CRC checks out gives the channels up front; ``read_meta`` reads a finished file through mcap's index.
 """
 
 from __future__ import annotations
@@ -60,12 +59,11 @@ def recording_files(paths: str | Path | Iterable[str | Path]) -> list[Path]:
 
 @dataclass
 class ChannelInfo:
-    """A channel as tactrl understands it (``known=False``: not a tactrl tensor channel, ``why_unknown``)."""
+    """A channel record (and its schema) as tactrl understands it (``known=False``: not a tactrl tensor channel,
+    ``why_unknown`` says why)."""
 
-    id: int
-    topic: str
-    schema_name: str
-    message_encoding: str
+    channel: Channel
+    schema: Schema | None
     known: bool = False
     role: str = ""
     key: Key = ()
@@ -79,34 +77,32 @@ class ChannelInfo:
     shape_bytes: bytes = b""
     why_unknown: str = ""
 
-    @classmethod
-    def build(cls, channel: Channel, schema: Schema | None) -> ChannelInfo:
-        info = cls(channel.id, channel.topic, schema.name if schema else "", channel.message_encoding)
+    def __post_init__(self) -> None:
+        self.id, self.topic, schema, meta = self.channel.id, self.channel.topic, self.schema, self.channel.metadata
         if schema is not None and schema.name == EPISODE_SCHEMA:
-            info.known, info.role = True, "episode"
-            return info
-        meta, wire = channel.metadata, schema_wire(schema.name) if schema else None
-        if wire is None or channel.message_encoding != ENCODING or schema.encoding != ENCODING:
-            info.why_unknown = ((f"schema {schema.name!r} ({schema.encoding})" if schema else "no schema")
-                                + f", message encoding {channel.message_encoding!r}")
-            return info
+            self.known, self.role = True, "episode"
+            return
+        wire = schema_wire(schema.name) if schema else None
+        if wire is None or self.channel.message_encoding != ENCODING or schema.encoding != ENCODING:
+            self.why_unknown = ((f"schema {schema.name!r} ({schema.encoding})" if schema else "no schema")
+                                + f", message encoding {self.channel.message_encoding!r}")
+            return
         try:
-            info.key, info.role = tuple(json.loads(meta["tactrl.key"])), meta["tactrl.role"]
-            info.dtype = torch_dtype(meta["tactrl.dtype"])
-            info.shape = info.msg_shape = tuple(int(s) for s in json.loads(meta["tactrl.shape"]))
+            self.key, self.role = tuple(json.loads(meta["tactrl.key"])), meta["tactrl.role"]
+            self.dtype = torch_dtype(meta["tactrl.dtype"])
+            self.shape = self.msg_shape = tuple(int(s) for s in json.loads(meta["tactrl.shape"]))
             if "tactrl.sample_axis" in meta:
-                info.axis = int(meta["tactrl.sample_axis"])
-                info.samples = info.shape[info.axis]
-                info.msg_shape = info.shape[:info.axis] + info.shape[info.axis + 1:]
+                self.axis = int(meta["tactrl.sample_axis"])
+                self.samples = self.shape[self.axis]
+                self.msg_shape = self.shape[:self.axis] + self.shape[self.axis + 1:]
         except (KeyError, ValueError, TypeError, IndexError) as err:
-            info.why_unknown = f"schema {schema.name} without valid tactrl channel metadata ({err})"
-            return info
-        if info.role not in ("state", "root", "next"):
-            info.why_unknown = f"unknown role {info.role!r}"
-            return info
-        info.wire, info.shape_bytes, info.known = wire, shape_bytes(info.msg_shape), True
-        info.msg_nbytes = int(np.prod(info.msg_shape, dtype=np.int64)) * wire.itemsize
-        return info
+            self.why_unknown = f"schema {schema.name} without valid tactrl channel metadata ({err})"
+            return
+        if self.role not in ("state", "root", "next"):
+            self.why_unknown = f"unknown role {self.role!r}"
+            return
+        self.wire, self.shape_bytes, self.known = wire, shape_bytes(self.msg_shape), True
+        self.msg_nbytes = int(np.prod(self.msg_shape, dtype=np.int64)) * wire.itemsize
 
 
 @dataclass
@@ -125,7 +121,7 @@ class ScanReport:
     summary_error: str | None = None  # the summary section failed its CRC: the data section was read instead
     dropped: list[tuple[int, int, int]] = field(default_factory=list)  # (episode, steps kept, steps seen)
     schemas: dict[int, Schema] = field(default_factory=dict)
-    channels: dict[int, Channel] = field(default_factory=dict)
+    channels: dict[int, ChannelInfo] = field(default_factory=dict)
     metadata: list[Metadata] = field(default_factory=list)
     attachments: list[Attachment] = field(default_factory=list)
     episodes: dict[str, set[int]] = field(default_factory=lambda: {"begin": set(), "end": set()})
@@ -205,22 +201,21 @@ def scan(path: str | Path, report: ScanReport | None = None, *, validate_crcs: b
                                                   offset=pos) from err
                 break
             start, pos = pos, f.tell()
-            report.end_offset = pos
-            inner = [rec]
+            report.end_offset, inner = pos, [rec]
             if isinstance(rec, Chunk):
                 if ((start_ns is not None and rec.message_end_time < start_ns) or not decode_chunks
                         or (end_ns is not None and rec.message_start_time >= end_ns)):
                     continue
-                try:
+                try:  # here, not in mcap's readers: they raise at a bad chunk instead of skipping it
                     inner = breakup_chunk(rec, validate_crc=validate_crcs)
                     report.chunks += 1
                 except Exception as err:  # CRCValidationError, a zstd/lz4 error, a malformed record inside
+                    why = err or type(err).__name__
                     if strict:
-                        raise CorruptChunkError(f"chunk skipped: {err or type(err).__name__}", path=path,
-                                                offset=start) from err
+                        raise CorruptChunkError(f"chunk skipped: {why}", path=path, offset=start) from err
                     report.bad_chunks.append(f"chunk at byte {start} ({len(rec.data)} bytes, log time "
                                              f"{rec.message_start_time / 1e9:.6f}..{rec.message_end_time / 1e9:.6f} s) "
-                                             f"skipped: {err or type(err).__name__}")
+                                             f"skipped: {why}")
                     continue
             in_summary |= isinstance(rec, DataEnd)  # the summary's copies of schemas and channels are not read
             report.complete |= isinstance(rec, Footer)
@@ -228,12 +223,12 @@ def scan(path: str | Path, report: ScanReport | None = None, *, validate_crcs: b
                 if isinstance(r, Message):
                     report.messages += 1
                     yield r, start
-                elif isinstance(r, (Schema, Channel)) and not in_summary:
-                    (report.schemas if isinstance(r, Schema) else report.channels).setdefault(r.id, r)
-                elif isinstance(r, Metadata):
-                    report.metadata.append(r)
-                elif isinstance(r, Attachment):
-                    report.attachments.append(r)
+                elif isinstance(r, Schema) and not in_summary:
+                    report.schemas.setdefault(r.id, r)
+                elif isinstance(r, Channel) and not in_summary and r.id not in report.channels:
+                    report.channels[r.id] = ChannelInfo(r, report.schemas.get(r.schema_id))
+                elif isinstance(r, (Metadata, Attachment)):
+                    (report.metadata if isinstance(r, Metadata) else report.attachments).append(r)
         if not report.complete and report.error is None:
             report.error = f"the file ends after byte {pos} without a footer"
 
@@ -264,18 +259,16 @@ class _Assembler:
         self.path, self.report, self.want, self.window = path, report, want, window
         self.count_only, self.strict, self.time_filtered = count_only, strict, window != (None, None)
         # a summary that passed its CRC gives every channel up front (a damaged chunk may hold its definition)
-        self.channels = {c.id: ChannelInfo.build(c, summary.schemas.get(c.schema_id))
+        self.channels = {c.id: ChannelInfo(c, summary.schemas.get(c.schema_id))
                          for c in (summary.channels.values() if summary else ())}
         self.open: dict[int, list] = {}
         self.warned: set[int] = set()
         self.orphans = 0
 
-    def info(self, cid: int) -> ChannelInfo | None:
-        if cid not in self.channels and (c := self.report.channels.get(cid)) is not None:
-            self.channels[cid] = ChannelInfo.build(c, self.report.schemas.get(c.schema_id))
-        return self.channels.get(cid)
+    def info(self, cid: int | None) -> ChannelInfo | None:
+        return self.channels.get(cid) or self.report.channels.get(cid)
 
-    def _wanted(self, ch: ChannelInfo) -> bool:
+    def wanted(self, ch: ChannelInfo) -> bool:
         return self.want is None or ch.topic in self.want
 
     def message(self, msg: Message, offset: int) -> list[EpisodeData]:
@@ -293,7 +286,7 @@ class _Assembler:
             self.open.setdefault(ev.episode, [None, None, {}, 0])[ev.event == "end"] = ev
             return self.finalize(ev.episode) if ev.event == "end" else []
         lo, hi = self.window
-        if (lo is not None and msg.log_time < lo) or (hi is not None and msg.log_time >= hi) or not self._wanted(ch):
+        if (lo is not None and msg.log_time < lo) or (hi is not None and msg.log_time >= hi) or not self.wanted(ch):
             return []
         if not ch.known:
             if ch.id not in self.warned:
@@ -320,21 +313,17 @@ class _Assembler:
         d.setdefault(k, None if self.count_only else v.data)
         return []
 
-    def finish(self) -> list[EpisodeData]:
-        return [e for ep in sorted(self.open) for e in self.finalize(ep)]
-
     def finalize(self, episode: int) -> list[EpisodeData]:
         begin, end, data, dups = self.open.pop(episode)
         meta = {} if end is not None else next((m.metadata for m in self.report.metadata if m.name == EPISODE_METADATA
                                                 and m.metadata.get("episode") == str(episode)), {})
-        chans = {c: self.channels[c] for c in sorted(data)}
+        chans = {c: self.info(c) for c in sorted(data)}
         mode = (begin.mode if begin else "") or (end.mode if end else "") or meta.get("mode") or \
             ("transitions" if {c.role for c in chans.values()} & {"root", "next"} else "instants")
         if begin is not None:
             by_topic = {c.topic: c.id for c in (*self.channels.values(), *self.report.channels.values())}
             ids = [by_topic.get(t) for t in begin.topics] if begin.topics else list(begin.channels)
-            chans = {c: self.info(c) for c in ids if self.info(c) is not None}
-            chans = {c: ch for c, ch in chans.items() if ch.known and self._wanted(ch)}
+            chans = {c: ch for c in ids if (ch := self.info(c)) is not None and ch.known and self.wanted(ch)}
         want_steps = end.steps if end is not None else (int(meta["steps"]) if "steps" in meta else None)
         if dups:
             self._warn(episode, f"{dups} duplicate messages ignored")
@@ -430,7 +419,7 @@ def iter_episodes(paths: str | Path | Iterable[str | Path], *, topics: Iterable[
             warnings.warn(RecordingLossWarning(f"{path}: {asm.orphans} messages skipped: their channel definition "
                                                "was in a lost chunk"), stacklevel=2)
         _check_topics(path, asm, want)
-        yield from asm.finish()
+        yield from (e for ep in sorted(asm.open) for e in asm.finalize(ep))
 
 
 def _check_topics(path: Path, asm: _Assembler, want: set[str] | None) -> None:

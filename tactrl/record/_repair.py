@@ -18,7 +18,7 @@ from google.protobuf.message import DecodeError
 from mcap.writer import CompressionType, Writer
 
 from ._errors import RecordingError
-from ._reader import ChannelInfo, ScanReport, iter_episodes, scan
+from ._reader import ScanReport, iter_episodes, scan
 from ._schema import EPISODE_METADATA, Episode
 
 
@@ -63,10 +63,10 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
             w.start(profile="", library="tactrl recover")
             n_msgs = 0
             for msg, _ in scan(path, report):
-                ch = report.channels.get(msg.channel_id)
-                if msg.channel_id not in ids and ch is not None and (not ch.schema_id or ch.schema_id in report.schemas):
+                info = report.channels.get(msg.channel_id)
+                ch, s = (None, None) if info is None else (info.channel, info.schema)
+                if msg.channel_id not in ids and ch is not None and (not ch.schema_id or s is not None):
                     if ch.schema_id and ch.schema_id not in sids:  # channels and schemas registered on first use
-                        s = report.schemas[ch.schema_id]
                         sids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
                     ids[msg.channel_id] = w.register_channel(ch.topic, ch.message_encoding, sids.get(ch.schema_id, 0),
                                                              dict(ch.metadata))
@@ -105,35 +105,21 @@ def inspect_recording(path: str | Path) -> dict[str, Any]:
         warnings.simplefilter("ignore")
         kept = sum(e.length for e in iter_episodes(path, count_only=True, report=report))
     rows, spans = [], []
-    for cid, c in sorted(report.channels.items()):
-        ch = ChannelInfo.build(c, report.schemas.get(c.schema_id))
+    for cid, ch in sorted(report.channels.items()):
         t = np.frombuffer(report.log_times.get(cid, b""), dtype=np.int64)
         gaps = np.diff(t)[np.diff(t) > 0]  # the median gap: robust to the gaps between episodes
         spans += [(t.min(), t.max())] if len(t) else []
         rows.append({
-            "id": cid, "topic": ch.topic, "schema": ch.schema_name, "encoding": ch.message_encoding,
-            "role": ch.role or "?", "dtype": str(ch.dtype).removeprefix("torch.") if ch.dtype else "",
+            "id": cid, "topic": ch.topic, "schema": ch.schema.name if ch.schema else "",
+            "encoding": ch.channel.message_encoding, "role": ch.role or "?",
+            "dtype": str(ch.dtype).removeprefix("torch.") if ch.dtype else "",
             "shape": list(ch.shape), "message_shape": list(ch.msg_shape), "messages": len(t),
             "rate_hz": 1e9 / float(np.median(gaps)) if len(gaps) and ch.role != "episode" else None,
             "tactrl": ch.known})
     begun, ended = report.episodes["begin"], report.episodes["end"]
     info = next((dict(m.metadata) for m in reversed(report.metadata) if m.name == "tactrl"), {})
-    lost, loss_lines = _loss(path, rows, info, kept, report)
-    return {
-        "path": str(path), "bytes": report.size, "status": report.status, "complete": report.complete,
-        "summary_ok": report.summary_error is None, "messages": report.messages, "chunks": report.chunks,
-        "bad_chunks": len(report.bad_chunks), "readable_until": report.end_offset, "bytes_lost": report.lost_bytes,
-        "episodes": {"begun": len(begun), "ended": len(ended), "cut": len(begun - ended)},
-        "log_time_s": [min(s[0] for s in spans) / 1e9, max(s[1] for s in spans) / 1e9] if spans else [None, None],
-        "channels": rows, "metadata": sorted({m.name for m in report.metadata if m.name != EPISODE_METADATA}),
-        "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)} for a in report.attachments],
-        "lost": lost, "loss": report.loss_messages() + loss_lines,
-    }
-
-
-def _loss(path: Path, rows, info: dict, kept: int, report: ScanReport) -> tuple[dict, list[str]]:
-    """Steps and seconds lost as McapDataset sees them: steps dropped from damaged or cut-off episodes, and
-    for an unfinished file a bound on what the open chunk held (its size over this file's bytes per step)."""
+    # steps and seconds lost as McapDataset sees them: steps dropped from damaged or cut-off episodes, and for
+    # an unfinished file a bound on what the open chunk held (its size over this file's bytes per step)
     rates = [r["rate_hz"] for r in rows if r["rate_hz"] and r["role"] == "state" and r["tactrl"]]
     dt = 1.0 / min(rates) if rates else math.nan
     dropped = sum(max(seen - k, 0) for _, k, seen in report.dropped)
@@ -146,4 +132,13 @@ def _loss(path: Path, rows, info: dict, kept: int, report: ScanReport) -> tuple[
         lost.update(open_chunk_steps_max=bound, open_chunk_seconds_max=bound * dt)
         lines.append(f"{path}: the writer stopped with a chunk open: up to {bound} more steps ({bound * dt:.3g} s; "
                      f"{info['chunk_size']} B chunks at ~{per_step:.0f} B per step) never reached the disk")
-    return lost, lines
+    return {
+        "path": str(path), "bytes": report.size, "status": report.status, "complete": report.complete,
+        "summary_ok": report.summary_error is None, "messages": report.messages, "chunks": report.chunks,
+        "bad_chunks": len(report.bad_chunks), "readable_until": report.end_offset, "bytes_lost": report.lost_bytes,
+        "episodes": {"begun": len(begun), "ended": len(ended), "cut": len(begun - ended)},
+        "log_time_s": [min(s[0] for s in spans) / 1e9, max(s[1] for s in spans) / 1e9] if spans else [None, None],
+        "channels": rows, "metadata": sorted({m.name for m in report.metadata if m.name != EPISODE_METADATA}),
+        "attachments": [{"name": a.name, "media_type": a.media_type, "bytes": len(a.data)} for a in report.attachments],
+        "lost": lost, "loss": report.loss_messages() + lines,
+    }
