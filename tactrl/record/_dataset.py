@@ -21,9 +21,6 @@ from ._errors import RecordingError, RecordingLossWarning
 from ._reader import iter_episodes, recording_files
 from ._recorder import TRAJ_KEY
 
-FILE_KEY = ("recording", "file")  # also McapDataset.FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY
-EPISODE_KEY = ("recording", "episode")
-RECORDED_TRAJ_KEY = ("recording", "traj_ids")
 MARKER = ".tactrl-mcap-dataset"  # written into every dataset root tactrl builds
 
 
@@ -42,16 +39,15 @@ class McapDataset(BaseDatasetExperienceReplay):
         slice_len: with the default sampler, sample ``slice_len``-step windows of one episode
             (``SliceSampler(strict_length=True)``); ``None``: uniform transitions.
         root: folder of the memmap (default ``$TACTRL_CACHE/mcap/<fingerprint>``, ``$TACTRL_CACHE`` defaulting
-            to ``~/.cache/tactrl``), reused while the files and filters are unchanged; ``rebuild=True``
-            rebuilds it. A rebuild replaces the folder only if tactrl made it (it holds ``episodes.json`` or
-            ``.tactrl-mcap-dataset``) or it is empty, and never one holding an input recording
-            (``RecordingError`` otherwise). The memmap is built in a temporary sibling folder and renamed
-            into place when complete.
+            to ``~/.cache/tactrl``), reused while the files and filters are unchanged. A rebuild (``rebuild=True``)
+            replaces it only if tactrl made it or it is empty, never one holding an input recording
+            (``RecordingError`` otherwise), and builds in a temporary sibling folder renamed into place.
         topics, start_s, end_s, strict: as in :func:`tactrl.record.iter_episodes`.
         min_length: drop pieces shorter than this (with a warning), e.g. ``slice_len``.
     """
 
-    FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY = FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY
+    FILE_KEY, EPISODE_KEY, RECORDED_TRAJ_KEY, TRAJ_KEY = (("recording", "file"), ("recording", "episode"),
+                                                          ("recording", "traj_ids"), TRAJ_KEY)
 
     def __init__(self, paths: str | Path | Iterable[str | Path], batch_size: int | None = None, *,
                  slice_len: int | None = None, root: str | Path | None = None, topics: Iterable[str] | None = None,
@@ -90,8 +86,7 @@ class McapDataset(BaseDatasetExperienceReplay):
     def meta_path(self) -> Path:
         return self.root / "episodes.json"
 
-    def _meta(self) -> dict | None:
-        """``episodes.json`` where it is a tactrl dataset's (written last: the folder holds a whole dataset)."""
+    def _meta(self) -> dict | None:  # episodes.json, written last: a folder with it holds a whole dataset
         try:
             meta = json.loads(self.meta_path.read_text())
         except (OSError, ValueError):
@@ -105,15 +100,13 @@ class McapDataset(BaseDatasetExperienceReplay):
         kw = {k: self.filters[k] for k in ("topics", "start_s", "end_s", "strict")}
         return ((i, ep) for i, f in enumerate(self.files) for ep in iter_episodes(f, count_only=count_only, **kw))
 
-    def _check_replaceable(self) -> None:
-        """Raise unless ``self.root`` may be deleted: absent, empty, or a tactrl dataset folder without
-        any of the input recordings in it."""
+    def _check_replaceable(self) -> None:  # root may be deleted: absent, empty, or ours and holding no input
         root = self.root
         if not root.exists() and not root.is_symlink():
             return
-        inside = [f for f in self.files if f.resolve().is_relative_to(root.resolve())]
-        if inside:
-            raise RecordingError(f"dataset root holds the input recording {inside[0]}; refusing to delete it", path=root)
+        if inside := [f for f in self.files if f.resolve().is_relative_to(root.resolve())]:
+            raise RecordingError(f"dataset root holds the input recording {inside[0]}; refusing to delete it",
+                                 path=root)
         if not root.is_dir() or not ((root / MARKER).is_file() or not any(root.iterdir()) or self._meta()):
             raise RecordingError(f"not a tactrl dataset folder; refusing to delete it (it holds neither "
                                  f"{self.meta_path.name} nor {MARKER}, and is not empty)", path=root)
@@ -133,8 +126,7 @@ class McapDataset(BaseDatasetExperienceReplay):
             for p in (tmp, old):
                 shutil.rmtree(p, ignore_errors=True)
 
-    def _fill(self, root: Path) -> None:
-        """Write the memmap and ``episodes.json`` into the new folder ``root``."""
+    def _fill(self, root: Path) -> None:  # the memmap and episodes.json, into the new folder ``root``
         min_len = self.filters["min_length"]
         lengths = [ep.length for _, ep in self._episodes(count_only=True)]
         total, short = sum(n for n in lengths if n >= min_len), sum(n < min_len for n in lengths)
@@ -152,8 +144,8 @@ class McapDataset(BaseDatasetExperienceReplay):
             for traj, (fi, ep) in enumerate(e for e in self._episodes(count_only=False) if e[1].length >= min_len):
                 td, n = ep.td, ep.length
                 if TRAJ_KEY in td.keys(include_nested=True):
-                    td.set(RECORDED_TRAJ_KEY, td.pop(TRAJ_KEY))
-                for key, value in ((TRAJ_KEY, traj), (FILE_KEY, fi), (EPISODE_KEY, ep.episode)):
+                    td.set(self.RECORDED_TRAJ_KEY, td.pop(TRAJ_KEY))
+                for key, value in ((TRAJ_KEY, traj), (self.FILE_KEY, fi), (self.EPISODE_KEY, ep.episode)):
                     td.set(key, torch.full((n,), value, dtype=torch.int64))
                 if data is None:
                     data = td[:1].expand(total).memmap_like(root / self.data_path.name)

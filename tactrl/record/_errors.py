@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from functools import partial
 from pathlib import Path
 
 
@@ -11,17 +12,14 @@ class RecordingError(ValueError):
 
     def __init__(self, message: str, *, path: str | Path | None = None, channel: str | None = None,
                  offset: int | None = None) -> None:
-        self.path, self.channel, self.offset, self.detail = None if path is None else Path(path), channel, offset, message
+        self.path, self.channel, self.offset = None if path is None else Path(path), channel, offset
+        self.detail = message
         where = [str(self.path)] * (path is not None) + [f"channel {channel}"] * (channel is not None) + \
             [f"byte {offset}"] * (offset is not None)
         super().__init__(f"{', '.join(where)}: {message}" if where else message)
 
     def __reduce__(self):  # keep the context through pickling (multiprocessing, joblib)
-        return _rebuild, (type(self), self.detail, self.path, self.channel, self.offset)
-
-
-def _rebuild(cls, message, path, channel, offset):
-    return cls(message, path=path, channel=channel, offset=offset)
+        return partial(type(self), path=self.path, channel=self.channel, offset=self.offset), (self.detail,)
 
 
 class TruncatedRecordingError(RecordingError):

@@ -452,11 +452,11 @@ class RecordingMeta:
 def read_meta(path: str | Path) -> RecordingMeta:
     """Metadata and attachments of a recording (mcap's index where the file is finished; else a scan)."""
     path, report = Path(path), ScanReport(Path(path))
-    summary, _ = check_summary(path)
-    if summary is not None:
+    if check_summary(path)[0] is not None:
         with open(path, "rb") as f:
             reader = make_reader(f)
-            report.metadata, report.attachments, report.complete = [*reader.iter_metadata()], [*reader.iter_attachments()], True
+            report.metadata, report.attachments = [*reader.iter_metadata()], [*reader.iter_attachments()]
+            report.complete = True
     else:
         for _ in scan(path, report, decode_chunks=False):
             pass

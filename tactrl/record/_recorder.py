@@ -42,7 +42,7 @@ from .._signals import install, pass_on, restore
 from ._errors import RecorderClosedError, RecordingError, ShapeMismatchError
 from ._schema import (
     ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, Episode, TensorView, as_key,
-    channel_metadata, tensor_head, to_wire, wire_schema,
+    tensor_head, to_wire, wire_schema,
 )
 
 log = logging.getLogger(__name__)
@@ -219,12 +219,11 @@ class Recorder:
         handle_signals: on SIGINT/SIGTERM close the file with its summary (at once, or when a ``write`` in
             progress finishes), then let the signal act as before. ``False``: no handler.
         fsync: fsync the file at every episode end and on close (power-loss safety).
-        overwrite: replace a file already at ``path``; ``False`` (default): an existing file raises
-            :class:`FileExistsError` naming it, and is left as it was.
+        overwrite: replace a file already at ``path`` (else :class:`FileExistsError`, the file left as it was).
         flush_s: close the open chunk after a ``write`` when this much wall time passed since the last flush,
-            so a SIGKILL loses at most the writes of the last ``flush_s`` seconds (plus the one in flight);
-            a 5 Hz robot loop then loses no finished step (``tools/bench/recorder_kill.py``). ``None``: chunks
-            close only when full (``chunk_size``), at episode ends and on close.
+            so a SIGKILL loses at most the writes of the last ``flush_s`` seconds (plus the one in flight; a
+            5 Hz robot loop loses no finished step, ``tools/bench/recorder_kill.py``). ``None``: chunks close
+            only when full, at episode ends and on close.
         live: also serve every channel over Foxglove's WebSocket protocol on ``live_host:live_port``
             (Foxglove app: Open connection -> Foxglove WebSocket -> ``ws://localhost:8765``); a taken port
             raises :class:`RecordingError` naming it. ``live_port=0`` picks a free port (``live_url``).
@@ -244,7 +243,7 @@ class Recorder:
             raise ValueError("Recorder: compression must be zstd, lz4 or none, timeline 'episodes' or 'absolute', "
                              f"chunk_size >= 1 byte; got {compression!r}, {timeline!r}, {chunk_size!r}")
         self.path = Path(path)
-        if self.path.exists() and not overwrite:  # never replace a file tactrl did not write (or was not told to)
+        if self.path.exists() and not overwrite:  # never replace a file tactrl was not told to
             raise FileExistsError(f"{self.path}: exists; the Recorder writes a new file only "
                                   "(choose another path, or pass overwrite=True to replace it)")
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -360,13 +359,15 @@ class Recorder:
             axis = mr.axis % len(shape)
             first = 0 if mr.align == "start" else 1 - shape[axis]
             offsets = tuple(int(round((first + j) / mr.rate_hz * 1e9)) for j in range(shape[axis]))
-            extra = dict(sample_axis=axis, rate_hz=mr.rate_hz)
+            extra = {"tactrl.sample_axis": str(axis), "tactrl.rate_hz": repr(float(mr.rate_hz))}
         step_bytes = int(np.prod(shape, dtype=np.int64)) * wire.itemsize
         nb = step_bytes // max(len(offsets), 1)
         head = tensor_head(shape if axis is None else shape[:axis] + shape[axis + 1:], nb)
         parts = tuple((TensorView(sample=j).SerializeToString() + head, off, j * nb, (j + 1) * nb)  # sample 0: b""
                       for j, off in enumerate(offsets))
-        logger = self._sink.channel(topic, schema, channel_metadata(key, role, t.dtype, shape, **extra))
+        meta = {"tactrl.key": json.dumps(list(key)), "tactrl.role": role,
+                "tactrl.dtype": str(t.dtype).removeprefix("torch."), "tactrl.shape": json.dumps(list(shape))}
+        logger = self._sink.channel(topic, schema, meta | extra)
         ch = _Channel(key, topic, t.dtype, shape, axis, step_bytes, parts,
                       sum(len(p[0]) for p in parts) + step_bytes, logger)
         self._channels[(role, key)] = ch

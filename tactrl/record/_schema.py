@@ -9,17 +9,15 @@ Every tensor message is a proto3 message ``tactrl.<Kind>Tensor``::
 The schema data is a serialized ``FileDescriptorSet`` (MCAP's ``protobuf`` schema encoding), so Foxglove
 and any protobuf decoder read the messages without tactrl. Episode markers are ``tactrl.Episode``.
 
-The one hand-made piece is the tensor fast path: a packed fixed-width field is a tag, a length and the
-raw little-endian values, i.e. byte-for-byte a ``bytes`` field with the same number. So tensors travel
-through a wire-compatible twin message ``TensorView`` (``bytes shape = 4; bytes data = 5``): the writer
-puts ``ndarray`` bytes in unchanged, the reader gets them back for one ``np.frombuffer``. Setting a
-``repeated float`` from numpy instead converts every element to a Python float (~13 µs for a 260-D
-field against < 1 µs), and at 100k messages/s that would be most of the recorder's time.
+The one hand-made piece is the tensor fast path: a packed fixed-width field is a tag, a length and the raw
+little-endian values, byte-for-byte a ``bytes`` field with the same number; so tensors travel through the
+wire-compatible twin ``TensorView`` (``bytes shape = 4; bytes data = 5``), ``ndarray`` bytes in unchanged and
+out for one ``np.frombuffer``. Setting a ``repeated float`` from numpy converts every element to a Python float
+(~13 µs for a 260-D field against < 1 µs): at 100k messages/s, most of the recorder's time.
 """
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterable
 
 import numpy as np
@@ -129,12 +127,3 @@ def from_wire(arr: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
 def as_key(key: str | Iterable[str]) -> tuple[str, ...]:
     """``"tactile/markers"``, ``"/tactile/markers"`` or ``("tactile","markers")`` -> ``("tactile","markers")``."""
     return tuple(p for p in key.split("/") if p) if isinstance(key, str) else tuple(key)
-
-
-def channel_metadata(key: tuple[str, ...], role: str, dtype: torch.dtype, shape: tuple[int, ...],
-                     sample_axis: int | None = None, rate_hz: float | None = None) -> dict[str, str]:
-    meta = {"tactrl.key": json.dumps(list(key)), "tactrl.role": role,
-            "tactrl.dtype": str(dtype).removeprefix("torch."), "tactrl.shape": json.dumps(list(shape))}
-    if sample_axis is not None:
-        meta |= {"tactrl.sample_axis": str(sample_axis), "tactrl.rate_hz": repr(float(rate_hz))}
-    return meta
