@@ -50,8 +50,7 @@ def recording_files(paths: str | Path | Iterable[str | Path]) -> list[Path]:
     for p in map(Path, [paths] if isinstance(paths, (str, Path)) else paths):
         if not p.exists():
             raise RecordingError("no such recording", path=p)
-        found = sorted(p.rglob("*.mcap")) if p.is_dir() else [p]
-        if not found:
+        if not (found := sorted(p.rglob("*.mcap")) if p.is_dir() else [p]):
             raise RecordingError("folder holds no .mcap recordings", path=p)
         out += found
     return out
@@ -262,8 +261,7 @@ class _Assembler:
         self.channels = {c.id: ChannelInfo(c, summary.schemas.get(c.schema_id))
                          for c in (summary.channels.values() if summary else ())}
         self.open: dict[int, list] = {}
-        self.warned: set[int] = set()
-        self.orphans = 0
+        self.warned, self.orphans = set(), 0  # unknown channels warned of; messages of no known channel
 
     def info(self, cid: int | None) -> ChannelInfo | None:
         return self.channels.get(cid) or self.report.channels.get(cid)

@@ -258,10 +258,8 @@ class Recorder:
         self._warned: set[Key] = set()
         self._closed, self._live_host = False, live_host
         self._lock = threading.Lock()  # held for the whole of write / end_episode / flush / close, by ``_owner``
-        # (a thread id); a close asked for by a signal, and a signal whose handler interrupted our own call:
-        self._owner: int | None = None
-        self._pending_close: str | None = None
-        self._pending_signal: tuple | None = None
+        # (a thread id); ``_pending_close``/``_signal``: a close a signal asked for, a signal to pass on after it
+        self._owner = self._pending_close = self._pending_signal = None
         self._sink = self._open_sink(chunk_size, compression, crc, chunked,
                                      (live_host, int(live_port)) if live else None)
         try:
