@@ -12,12 +12,13 @@ from ._errors import (
     CorruptChunkError, MissingChannelError, RecorderClosedError, RecordingError, RecordingLossWarning,
     ShapeMismatchError, TruncatedRecordingError, UnknownSchemaError,
 )
-from ._reader import iter_episodes, read_meta, recording_files
+from ._reader import EpisodeData, RecordingMeta, iter_episodes, read_meta, recording_files
 from ._recorder import MultiRate, Recorder
 from ._repair import inspect_recording, recover
 
 __all__ = [
-    "CorruptChunkError", "McapDataset", "MissingChannelError", "MultiRate", "Recorder", "RecorderClosedError",
-    "RecordingError", "RecordingLossWarning", "ShapeMismatchError", "TruncatedRecordingError", "UnknownSchemaError",
-    "inspect_recording", "iter_episodes", "read_meta", "recording_files", "recover",
+    "CorruptChunkError", "EpisodeData", "McapDataset", "MissingChannelError", "MultiRate", "Recorder",
+    "RecorderClosedError", "RecordingError", "RecordingLossWarning", "RecordingMeta", "ShapeMismatchError",
+    "TruncatedRecordingError", "UnknownSchemaError", "inspect_recording", "iter_episodes", "read_meta",
+    "recording_files", "recover",
 ]
