@@ -224,6 +224,9 @@ def scan(path: str | Path, report: ScanReport | None = None, *, validate_crcs: b
                     yield r, start
                 elif isinstance(r, Schema) and not in_summary:
                     report.schemas.setdefault(r.id, r)
+                    for cid, info in report.channels.items():  # a channel read before its schema (against the spec)
+                        if info.schema is None and info.channel.schema_id == r.id:
+                            report.channels[cid] = ChannelInfo(info.channel, r)
                 elif isinstance(r, Channel) and not in_summary and r.id not in report.channels:
                     report.channels[r.id] = ChannelInfo(r, report.schemas.get(r.schema_id))
                 elif isinstance(r, (Metadata, Attachment)):

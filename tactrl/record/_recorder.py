@@ -36,7 +36,7 @@ import foxglove
 import numpy as np
 import torch
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
-from tensordict import TensorDictBase
+from tensordict import NonTensorData, NonTensorStack, TensorDictBase, is_tensor_collection
 
 from .._signals import install, pass_on, restore
 from ._errors import RecorderClosedError, RecordingError, ShapeMismatchError
@@ -181,6 +181,11 @@ _OPEN: dict[int, Recorder] = {}
 _SAVED: dict[int, Any] = {}       # signum -> the handler before ours, while ours is in the chain
 if hasattr(os, "register_at_fork"):
     os.register_at_fork(after_in_child=_OPEN.clear)  # a forked child has no recorder of its own to close
+
+
+def _leaf(cls: type) -> bool:
+    """Leaves of a written TensorDict: tensors, and non-tensor data (so it is warned about, not skipped unseen)."""
+    return not is_tensor_collection(cls) or issubclass(cls, (NonTensorData, NonTensorStack))
 
 
 def _on_signal(signum: int, frame) -> None:
@@ -400,7 +405,7 @@ class Recorder:
         if n_rows == 0 or n_steps == 0:
             return
         root, nxt, has_next = {}, {}, "next" in td.keys()
-        for key, v in td.items(include_nested=True, leaves_only=True):
+        for key, v in td.items(include_nested=True, leaves_only=True, is_leaf=_leaf):
             key = (key,) if isinstance(key, str) else tuple(key)
             k = key[1:] if has_next and key[0] == "next" else key
             if any(k[:len(e)] == e or key[:len(e)] == e for e in self.exclude):
@@ -477,13 +482,13 @@ class Recorder:
                 t0, tid = int(t_ns[0]), None if traj is None else int(traj[row, a])
                 base = 0 if (rt is None and nt is None) or self.timeline == "absolute" else \
                     self._timeline_ns + self._gap_ns - t0
+                if base + t0 + min((c.parts[0][1] for g in groups.values() for c, _, _ in g if c.parts), default=0) < 0:
+                    raise RecordingError(f"log_time {base + t0} ns is before the epoch (time key {self.time_key}, "
+                                         f"timeline={self.timeline!r}); use timeline='episodes'", path=self.path)
                 stream = self._streams[row] = _Stream(self._next_episode, signature, mode, traj=tid, base_ns=base,
                                                       last_ns=base + t0)
                 self._next_episode += 1
                 self.stats.episodes += 1
-                if base + t0 + min((c.parts[0][1] for g in groups.values() for c, _, _ in g if c.parts), default=0) < 0:
-                    raise RecordingError(f"log_time {base + t0} ns is before the epoch (time key {self.time_key}, "
-                                         f"timeline={self.timeline!r}); use timeline='episodes'", path=self.path)
                 self._marker(base + t0, Episode(episode=stream.episode, event="begin", stream=row, base_ns=base,
                                                 topics=list(signature), mode=mode, traj_id=-1 if tid is None else tid))
             self._write_segment(stream, cont and transitions, groups, t_ns, row, a, b)

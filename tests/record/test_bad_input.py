@@ -12,7 +12,7 @@ from mcap.writer import CompressionType, Writer
 
 from tactrl.record import (
     CorruptChunkError, MissingChannelError, RecorderClosedError, Recorder, RecordingError, RecordingLossWarning,
-    ShapeMismatchError, TruncatedRecordingError, UnknownSchemaError, iter_episodes,
+    ShapeMismatchError, TruncatedRecordingError, UnknownSchemaError, McapDataset, inspect_recording, iter_episodes,
 )
 from tactrl.record._reader import check_summary
 from tactrl.record._schema import TensorView, tensor_head
@@ -210,3 +210,68 @@ def test_when_overwrite_is_asked_for_expect_the_file_replaced_by_a_readable_reco
     with Recorder(path, overwrite=True) as rec:
         rec.write(make_episodes(1, 3, seed=0)[0])
     assert len(list(iter_episodes(path))) == 1
+
+
+def test_when_a_value_is_not_a_tensor_expect_one_warning_naming_the_key_and_the_rest_recorded(tmp_path):
+    from tensordict import NonTensorData, NonTensorStack
+
+    td = make_episodes(1, 4)[0]
+    td.set("label", NonTensorStack(*[NonTensorData("hi") for _ in range(4)]))
+    path = tmp_path / "nt.mcap"
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        with Recorder(path, time_key=("time", "sim")) as rec:
+            rec.write(td[:2])
+            rec.write(td[2:])
+    said = [str(w.message) for w in caught if "not a tensor" in str(w.message)]
+    assert len(said) == 1 and "('label',)" in said[0], said  # once, naming the key (it used to pass unseen)
+    (ep,) = list(iter_episodes(path))
+    assert ep.length == 4 and "label" not in ep.td.keys()
+
+
+def test_when_absolute_log_times_fall_before_the_epoch_expect_that_error_and_a_complete_file(tmp_path):
+    td = make_episodes(1, 3)
+    td["time", "sim"] -= 5.0
+    td["next", "time", "sim"] -= 5.0
+    path = tmp_path / "epoch.mcap"
+    with pytest.raises(RecordingError, match="before the epoch"):  # not hidden by an error from close()
+        with Recorder(path, time_key=("time", "sim"), timeline="absolute") as rec:
+            rec.write(td)
+    assert inspect_recording(path)["status"] == "complete" and list(iter_episodes(path)) == []
+
+
+def test_when_dataset_topics_mix_strings_and_key_tuples_expect_them_read_as_iter_episodes_reads_them(tmp_path):
+    path = tmp_path / "topics.mcap"
+    with Recorder(path) as rec:
+        rec.write(make_episodes(2, 4))
+    topics = ["observation", ("next", "reward")]
+    ds = McapDataset(path, root=tmp_path / "ds", topics=topics)
+    want = next(iter(iter_episodes(path, topics=topics))).td
+    assert set(ds.storage[:].keys(True, True)) >= set(want.keys(True, True))
+    assert len(ds) == 8
+
+
+def test_when_a_channel_record_comes_before_its_schema_expect_the_channel_still_known(recording, tmp_path):
+    """Against the MCAP spec (schemas first), but a foreign writer may do it: scan pairs them when the schema comes."""
+    src, _ = recording
+    out = tmp_path / "order.mcap"
+    with open(src, "rb") as f, open(out, "wb") as g:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        w = Writer(g, compression=CompressionType.ZSTD, chunk_size=2048)
+        w.start()
+        ids = {cid: w.register_channel(c.topic, c.message_encoding, c.schema_id, dict(c.metadata))
+               for cid, c in summary.channels.items()}
+        for sid in sorted(summary.schemas):
+            s = summary.schemas[sid]
+            assert w.register_schema(s.name, s.encoding, s.data) == sid
+        for _, _, m in reader.iter_messages(log_time_order=False):
+            w.add_message(ids[m.channel_id], log_time=m.log_time, publish_time=m.publish_time, data=m.data)
+        w.finish()
+    cut = tmp_path / "order_cut.mcap"
+    cut.write_bytes(out.read_bytes()[:-300])  # no summary: the data section's order is all there is
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RecordingLossWarning)
+        info = inspect_recording(cut)
+        assert all(c["tactrl"] for c in info["channels"]), info["channels"]
+        assert len(list(iter_episodes(cut))) == len(list(iter_episodes(src))) == 4
