@@ -18,8 +18,9 @@ class RecordingError(ValueError):
             [f"byte {offset}"] * (offset is not None)
         super().__init__(f"{', '.join(where)}: {message}" if where else message)
 
-    def __reduce__(self):  # keep the context through pickling (multiprocessing, joblib)
-        return partial(type(self), path=self.path, channel=self.channel, offset=self.offset), (self.detail,)
+    def __reduce__(self):  # keep the context (and notes, ``add_note``) through pickling (multiprocessing, joblib)
+        return (partial(type(self), path=self.path, channel=self.channel, offset=self.offset), (self.detail,),
+                self.__dict__)
 
 
 class TruncatedRecordingError(RecordingError):

@@ -138,8 +138,10 @@ class ScanReport:
     def loss_messages(self) -> list[str]:
         out = [] if self.complete else [
             f"{self.path}: recording not finished ({self.error}); read {self.messages} messages in {self.chunks} "
-            f"chunks up to byte {self.end_offset} of {self.size}; the {self.lost_bytes} bytes after it (at most the "
-            "chunk open when the writer stopped) are lost"]
+            f"chunks up to byte {self.end_offset} of {self.size}; " + (
+                f"the {self.lost_bytes} bytes after it (at most the chunk open when the writer stopped) are lost"
+                if self.lost_bytes else "it ends on a record boundary: what the writer had not flushed (at most the "
+                "chunk open when it stopped) never reached the file")]
         if self.summary_error:
             out.append(f"{self.path}: {self.summary_error}; read the data section instead of the summary")
         return out + [f"{self.path}: {b}" for b in self.bad_chunks]

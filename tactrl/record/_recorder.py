@@ -192,15 +192,15 @@ def _on_signal(signum: int, frame) -> None:
     """Close every open recorder (waiting for a write in progress on another thread), then pass the signal
     on to the handler before ours. A recorder whose write or close this handler interrupted, on this very
     thread, is closed by that call as it returns, which then passes the signal on."""
-    prev, me, recs = _SAVED.get(signum, signal.SIG_DFL), threading.get_ident(), list(_OPEN.values())
+    prev, recs = _SAVED.get(signum, signal.SIG_DFL), list(_OPEN.values())
     for r in recs:
         r._pending_close = "signal"
-        if r._owner == me:
+        if r._held_here():
             r._pending_signal = (signum, frame, prev)
     for r in recs:
         log.warning("%s: closing the recording on %s", r.path, signal.Signals(signum).name)
         r.close("signal")  # returns at once where the handler interrupted that recorder's own call
-    if all(r._owner != me for r in recs):
+    if not any(r._held_here() for r in recs):
         pass_on(signum, frame, prev, _SAVED)
 
 
@@ -265,6 +265,7 @@ class Recorder:
         self._lock = threading.Lock()  # held for the whole of write / end_episode / flush / close, by ``_owner``
         # (a thread id); ``_pending_close``/``_signal``: a close a signal asked for, a signal to pass on after it
         self._owner = self._pending_close = self._pending_signal = None
+        self._handover: set[int] = set()  # threads taking or giving back the lock (holding it, no owner named)
         self._sink = self._open_sink(chunk_size, compression, crc, chunked,
                                      (live_host, int(live_port)) if live else None)
         try:
@@ -324,16 +325,21 @@ class Recorder:
     def _locked(self):
         """Hold the recorder for one call; on the way out, a close a signal asked for meanwhile is done, and a
         signal whose handler interrupted this very call is passed on once the file is closed."""
-        if self._owner == threading.get_ident():  # e.g. a signal handler of the caller's calling write
+        me = threading.get_ident()
+        if self._held_here():  # e.g. a signal handler of the caller's calling write
             raise RecordingError("Recorder used re-entrantly (from a signal handler?) while writing or closing",
                                  path=self.path)
+        self._handover.add(me)  # a handler from here to the discard must not wait on the lock: it is ours
         self._lock.acquire()
-        self._owner = threading.get_ident()
+        self._owner = me
+        self._handover.discard(me)
         try:
             yield
         finally:
+            self._handover.add(me)
             self._owner = None
             self._lock.release()
+            self._handover.discard(me)
             if self._pending_close is not None and not self._closed:
                 self.close(self._pending_close)
             if self._closed:
@@ -507,20 +513,21 @@ class Recorder:
         plan += [(c, ra[row, a:b], 0) for c, ra, _ in groups["root"]]
         plan += [(c, na[row, a:b], 1) for c, _, na in groups["next"]]
         plan = [(c, memoryview(np.ascontiguousarray(v)).cast("B"), j0, len(v)) for c, v, j0 in plan]
-        s0, base, n_msgs, n_bytes, last = stream.step + 1 - cont, stream.base_ns, 0, 0, 0
+        s0, base = stream.step + 1 - cont, stream.base_ns
+        pres = [TensorView(episode=stream.episode, step=s0 + j).SerializeToString() for j in range(len(t_ns))]
+        logs = [(c.log, c.parts, mv, j0, j0 + n, c.step_bytes) for c, mv, j0, n in plan]
+        for j, pre in enumerate(pres):  # the hot loop: one foxglove log call per message, nothing else per message
+            t_log = base + int(t_ns[j])
+            for log, parts, mv, j0, j1, nb in logs:
+                if j0 <= j < j1:
+                    o = (j - j0) * nb
+                    for head, off, lo, hi in parts:
+                        log(pre + head + mv[o + lo:o + hi], t_log + off)
+        self.stats.messages += sum(n * len(c.parts) for c, _, _, n in plan)
+        self.stats.payload_bytes += sum(sum(map(len, pres[j0:j0 + n])) * len(c.parts) + n * c.part_bytes
+                                        for c, _, j0, n in plan)
         last_off = max((p[1] for c, *_ in plan for p in c.parts[-1:]), default=0)
-        for j in range(len(t_ns)):  # the hot loop: one foxglove log call per message, nothing else per message
-            pre, t_log = TensorView(episode=stream.episode, step=s0 + j).SerializeToString(), base + int(t_ns[j])
-            for c, mv, j0, n in plan:
-                if 0 <= j - j0 < n:
-                    o = (j - j0) * c.step_bytes
-                    for head, off, lo, hi in c.parts:
-                        c.log(pre + head + mv[o + lo:o + hi], t_log + off)
-                    n_msgs += len(c.parts)
-                    n_bytes += len(pre) * len(c.parts) + c.part_bytes
-            last = max(last, t_log + last_off)
-        self.stats.messages += n_msgs
-        self.stats.payload_bytes += n_bytes
+        last = base + int(t_ns.max()) + last_off
         stream.step, stream.last_ns = s0 + len(t_ns) - 1, base + int(t_ns[-1])
         self._timeline_ns = max(self._timeline_ns, last, stream.last_ns)
         if stream.mode == "transitions":
@@ -571,7 +578,7 @@ class Recorder:
         for a ``write`` in progress on another thread."""
         if self._closed:
             return
-        if self._owner == threading.get_ident():  # a signal handler interrupting our own write/close
+        if self._held_here():  # a signal handler interrupting our own write/close
             self._pending_close = reason
             return
         with self._locked():
@@ -583,6 +590,12 @@ class Recorder:
                     self._closed, self._pending_close = True, None
                     self._sink.close()
                     self.stats.messages_durable = self.stats.messages
+
+    def _held_here(self) -> bool:
+        """This thread holds the lock, or is taking or giving it back (a signal handler running on it must
+        not wait for the lock, which would never come)."""
+        me = threading.get_ident()
+        return self._owner == me or me in self._handover
 
     @property
     def closed(self) -> bool:

@@ -275,3 +275,28 @@ def test_when_a_channel_record_comes_before_its_schema_expect_the_channel_still_
         info = inspect_recording(cut)
         assert all(c["tactrl"] for c in info["channels"]), info["channels"]
         assert len(list(iter_episodes(cut))) == len(list(iter_episodes(src))) == 4
+
+
+def test_a_recording_error_keeps_its_context_and_notes_through_pickling(tmp_path):
+    import pickle
+
+    err = CorruptChunkError("chunk skipped: bad CRC", path=tmp_path / "r.mcap", channel="/observation", offset=4096)
+    err.add_note("while reading episode 3")
+    back = pickle.loads(pickle.dumps(err))
+    assert type(back) is CorruptChunkError and str(back) == str(err)
+    assert (back.path, back.channel, back.offset, back.detail) == (err.path, "/observation", 4096, err.detail)
+    assert back.__notes__ == ["while reading episode 3"]
+
+
+def test_a_file_cut_between_two_records_says_what_was_lost_not_the_0_bytes_after_it(recording, tmp_path):
+    from tactrl.record._reader import ScanReport, scan
+
+    data = recording[0].read_bytes()
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(data[:len(data) * 2 // 3])
+    list(scan(cut, report := ScanReport(cut)))
+    cut.write_bytes(data[:report.end_offset])  # now it ends exactly where a record ends, as after most SIGKILLs
+    list(scan(cut, report := ScanReport(cut)))
+    assert not report.complete and report.lost_bytes == 0
+    [line] = report.loss_messages()
+    assert "not finished" in line and "ends on a record boundary" in line and "the 0 bytes" not in line

@@ -76,7 +76,8 @@ def test_sigkill_at_a_random_moment_loses_at_most_the_open_chunk(tmp_path, seed,
     transitions, caught = _check_prefix(out)
     assert transitions >= (durable // 7) - 2 * child.EPISODE_STEPS
     lost = [str(w.message) for w in caught if issubclass(w.category, RecordingLossWarning)]
-    assert any("not finished" in m and "bytes after it" in m for m in lost), lost  # it says what it lost
+    assert any("not finished" in m and ("bytes after it" in m or "ends on a record boundary" in m)
+               for m in lost), lost  # it says what it lost (a cut between two records loses no byte of the file)
     # mcap_info says what McapDataset lost, in steps and seconds (and what the open chunk may have held)
     info = inspect_recording(out)
     lost = info["lost"]

@@ -216,3 +216,60 @@ def test_handle_signals_false_installs_nothing(tmp_path, handlers):
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(1)
         assert not rec.closed
+
+
+_HANDOVER_CHILD = textwrap.dedent("""
+    import signal, sys, threading
+    sys.path.insert(0, {here!r})
+    import torch
+    from _writer_child import step_td
+    from tactrl.record import Recorder
+
+    out, side = sys.argv[1], sys.argv[2]
+    rec = Recorder(out)
+
+    class Lock:  # the recorder's lock, with a SIGINT handled while it changes hands (the lock held, no owner)
+        def __init__(self):
+            self.real, self.armed = threading.Lock(), False
+
+        def acquire(self, *a):
+            got = self.real.acquire(*a)
+            self.fire("acquire")
+            return got
+
+        def release(self):
+            self.fire("release")
+            self.real.release()
+
+        def fire(self, where):
+            if self.armed and where == side:
+                self.armed = False
+                signal.raise_signal(signal.SIGINT)
+                (lambda: None)()  # a Python call: the handler runs here, inside the handover
+
+    rec._lock = Lock()
+    for j in range(3):
+        rec._lock.armed = j == 2
+        try:
+            rec.write(torch.stack([step_td(0, k) for k in range(4 * j, 4 * j + 4)]))
+        except KeyboardInterrupt:
+            print("interrupted", j, rec.closed)
+""")
+
+
+@pytest.mark.parametrize("side", ["acquire", "release"])
+def test_a_signal_while_the_lock_changes_hands_closes_the_file_without_a_deadlock(tmp_path, side):
+    # the handler ran with the lock held and no owner named yet (or any more): close() waited on the lock forever
+    script = tmp_path / "handover_child.py"
+    script.write_text(_HANDOVER_CHILD.format(here=str(HERE)))
+    out = tmp_path / "w.mcap"
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    try:
+        proc = subprocess.run([sys.executable, str(script), str(out), side], env=env, capture_output=True,
+                              text=True, timeout=30)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"a SIGINT handled as the recorder's lock was {side}d deadlocked the process")
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.split() == ["interrupted", "2", "True"], (proc.stdout, proc.stderr[-3000:])
+    eps = _complete(out)
+    assert sum(e.length for e in eps) == 12 and eps[-1].reason == "signal"  # the interrupted write kept

@@ -9,7 +9,9 @@
     for both bare writers adding the very messages the Recorder produced (read back from its file), same
     chunk size and compression, same run;
 (b) ``collect_episodes`` steps/s with the recorder hook on vs off (same seed; best of ``--repeats``,
-    alternating), and the overhead ``1 - on/off``.
+    alternating), the overhead ``1 - on/off``, and the share of the recording runs' wall time spent inside
+    ``Recorder.write``/``close`` (timed in those runs: the ratio of two best-ofs moves by several per cent
+    with the machine's load, the share much less).
 Every figure comes twice: per wall second (``value``, ``reference``) and per CPU second of this process, all
 its threads (``cpu_value``, ``cpu_reference``; foxglove-sdk compresses on a thread of its own): on a shared,
 loaded machine the wall clock mostly measures the other processes, the CPU seconds what the code costs.
@@ -150,18 +152,28 @@ def time_bare_writers(src: Path, dst: Path) -> tuple[np.ndarray, np.ndarray, int
     return t_mcap, t_fox, sum(len(d) for _, _, d in msgs)
 
 
-def collection(steps: int, episodes: int, record_to: Path | None, cls=Recorder) -> np.ndarray:
-    """Steps per (wall, CPU) second of a collection, recording to ``record_to`` (None: no recorder)."""
-    hooks, rec = [], None
+def collection(steps: int, episodes: int, record_to: Path | None, cls=Recorder) -> tuple[np.ndarray, float]:
+    """Steps per (wall, CPU) second of a collection recording to ``record_to`` (None: no recorder), and the
+    share of its wall time spent inside the recorder's ``write`` and ``close`` calls."""
+    hooks, rec, inside = [], None, [0.0]
     if record_to is not None:
         rec = cls(record_to, handle_signals=False)
-        hooks = [rec.write]
+
+        def write(td: TensorDict) -> None:
+            t = time.perf_counter()
+            rec.write(td)
+            inside[0] += time.perf_counter() - t
+
+        hooks = [write]
     t0 = clock()
     stats = collect_episodes(lambda: CableEnv(world=CableWorldParams(episode_steps=steps)), RandomSectorPolicy(seed=0),
                              episodes=episodes, episode_steps=steps, step_s=0.2, hooks=hooks, progress=False, seed=0)
     if rec is not None:
+        t = time.perf_counter()
         rec.close()
-    return stats.pairs / (clock() - t0)
+        inside[0] += time.perf_counter() - t
+    dt = clock() - t0
+    return stats.pairs / dt, inside[0] / dt[0]
 
 
 def main() -> None:
@@ -208,6 +220,8 @@ def main() -> None:
             runs["off"].append(collection(a.steps, a.episodes, None))
             runs["after"].append(collection(a.steps, a.episodes, tmp / f"collect{i}.mcap"))
             runs["before"].append(collection(a.steps, a.episodes, tmp / f"collect_before{i}.mcap", BeforeRecorder))
+        shares = {k: [share for _, share in v] for k, v in runs.items()}
+        runs = {k: [rate for rate, _ in v] for k, v in runs.items()}
         off = np.max(runs["off"], axis=0)  # best (wall, CPU) steps per second
         for which in ("after", "before"):
             on = np.max(runs[which], axis=0)
@@ -216,6 +230,9 @@ def main() -> None:
                               "ratio": round(on[0] / off[0], 4), "overhead": round(1 - on[0] / off[0], 4),
                               "cpu_value": round(on[1], 1), "cpu_reference": round(off[1], 1),
                               "cpu_overhead": round(1 - on[1] / off[1], 4), "goal": "overhead <= 0.05",
+                              # measured inside the very runs: less exposed to the machine's load than the ratio
+                              "recorder_share_median": round(float(np.median(shares[which])), 4),
+                              "recorder_shares": [round(x, 4) for x in shares[which]],
                               "episodes": a.episodes, "steps": a.steps,
                               "repeats": {k: [round(float(x[0]), 1) for x in v] for k, v in runs.items()},
                               "cpu_repeats": {k: [round(float(x[1]), 1) for x in v] for k, v in runs.items()}}), flush=True)
