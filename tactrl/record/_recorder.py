@@ -329,25 +329,31 @@ class Recorder:
         if self._held_here():  # e.g. a signal handler of the caller's calling write
             raise RecordingError("Recorder used re-entrantly (from a signal handler?) while writing or closing",
                                  path=self.path)
-        self._handover.add(me)  # a handler from here to the discard must not wait on the lock: it is ours
-        self._lock.acquire()
-        self._owner = me
-        self._handover.discard(me)
+        self._handover.add(me)  # until the discard, a lock held with no owner named may be ours (_held_here)
+        try:
+            self._lock.acquire()
+            self._owner = me
+        finally:
+            self._handover.discard(me)
         try:
             yield
         finally:
             self._handover.add(me)
-            self._owner = None
-            self._lock.release()
-            self._handover.discard(me)
+            try:
+                self._owner = None
+                self._lock.release()
+            finally:
+                self._handover.discard(me)
             if self._pending_close is not None and not self._closed:
                 self.close(self._pending_close)
             if self._closed:
                 _OPEN.pop(id(self), None)
                 if not _OPEN:  # no recorder open: put the handlers before ours back
                     restore(_on_signal, _SAVED)
-            pending, self._pending_signal = self._pending_signal, None
-            if pending is not None and self._closed:
+            # a deferred signal acts on the main thread (where handlers run and deferred it), never on a worker
+            main = threading.current_thread() is threading.main_thread()
+            if self._closed and self._pending_signal is not None and main:
+                pending, self._pending_signal = self._pending_signal, None
                 pass_on(*pending, _SAVED)
 
     def _channel(self, role: str, key: Key, t: torch.Tensor) -> _Channel:
@@ -592,10 +598,11 @@ class Recorder:
                     self.stats.messages_durable = self.stats.messages
 
     def _held_here(self) -> bool:
-        """This thread holds the lock, or is taking or giving it back (a signal handler running on it must
-        not wait for the lock, which would never come)."""
-        me = threading.get_ident()
-        return self._owner == me or me in self._handover
+        """This thread holds the lock: as its owner, or in the instant of taking or giving it back (held, no
+        owner named). A signal handler running on it must not wait for the lock, which would never come;
+        one on a thread that only waits for another's lock (an owner is named) waits its turn."""
+        return self._owner == threading.get_ident() or (
+            self._owner is None and self._lock.locked() and threading.get_ident() in self._handover)
 
     @property
     def closed(self) -> bool:

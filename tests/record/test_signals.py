@@ -241,6 +241,9 @@ _HANDOVER_CHILD = textwrap.dedent("""
             self.fire("release")
             self.real.release()
 
+        def locked(self):
+            return self.real.locked()
+
         def fire(self, where):
             if self.armed and where == side:
                 self.armed = False
@@ -273,3 +276,79 @@ def test_a_signal_while_the_lock_changes_hands_closes_the_file_without_a_deadloc
     assert proc.stdout.split() == ["interrupted", "2", "True"], (proc.stdout, proc.stderr[-3000:])
     eps = _complete(out)
     assert sum(e.length for e in eps) == 12 and eps[-1].reason == "signal"  # the interrupted write kept
+
+
+_WAITING_CHILD = textwrap.dedent("""
+    import signal, sys, threading, time
+    sys.path.insert(0, {here!r})
+    import torch
+    from _writer_child import step_td
+    from tactrl.record import Recorder
+
+    out, case = sys.argv[1], sys.argv[2]
+    if case == "raising_handler":  # a handler of the user's that raises while the main thread waits for the lock
+        def on_alarm(s, f):
+            raise TimeoutError("alarm")
+        signal.signal(signal.SIGALRM, on_alarm)
+    rec = Recorder(out, flush_s=None)
+    write_row, busy = rec._write_row, threading.Event()
+
+    def slow(*a, **k):  # the worker holds the recorder's lock for a second
+        if threading.current_thread() is not threading.main_thread():
+            busy.set()
+            time.sleep(1.0)
+        return write_row(*a, **k)
+
+    rec._write_row = slow
+    seq = lambda k0: torch.stack([step_td(0, k) for k in range(k0, k0 + 4)])
+    worker = []
+
+    def work():
+        try:
+            rec.write(seq(0))
+            worker.append("ok")
+        except BaseException as err:
+            worker.append(type(err).__name__)
+
+    t = threading.Thread(target=work)
+    t.start()
+    busy.wait()
+    main = threading.main_thread().ident
+    sig = signal.SIGALRM if case == "raising_handler" else signal.SIGINT
+    threading.Thread(target=lambda: (time.sleep(0.3), signal.pthread_kill(main, sig)), daemon=True).start()
+    try:
+        rec.write(seq(4))  # waits for the worker's write; the signal comes meanwhile
+        print("main:returned", end=" ")
+    except BaseException as err:
+        print(f"main:{{type(err).__name__}}", end=" ")
+    t.join()
+    print(f"worker:{{worker[0]}}", end=" ")
+    if case == "raising_handler":  # the recorder still works, and a later SIGINT still closes it
+        rec.write(seq(4))
+        try:
+            signal.raise_signal(signal.SIGINT)
+            time.sleep(0.5)
+        except KeyboardInterrupt:
+            print("later_sigint:KeyboardInterrupt", end=" ")
+    print(f"closed:{{rec.closed}}")
+""")
+
+
+@pytest.mark.parametrize("case, expected", [
+    # our handler waits for the worker's write, closes the file, then the signal acts on the main thread
+    ("sigint", "main:KeyboardInterrupt worker:ok closed:True"),
+    # another handler's exception leaves the waiting main thread a normal user of the recorder
+    ("raising_handler", "main:TimeoutError worker:ok later_sigint:KeyboardInterrupt closed:True"),
+])
+def test_a_signal_while_the_main_thread_waits_for_a_workers_write(tmp_path, case, expected):
+    script = tmp_path / "waiting_child.py"
+    script.write_text(_WAITING_CHILD.format(here=str(HERE)))
+    out = tmp_path / "w.mcap"
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.run([sys.executable, str(script), str(out), case], env=env, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.split() == expected.split(), (proc.stdout, proc.stderr[-3000:])
+    eps = _complete(out)
+    # the worker's 4 steps; the interrupted write never wrote; raising_handler: the later write's 4 too
+    assert sum(e.length for e in eps) == (4 if case == "sigint" else 8) and eps[-1].reason == "signal"
