@@ -188,6 +188,7 @@ def scan(path: str | Path, report: ScanReport | None = None, *, validate_crcs: b
         f.seek(0)
         records = StreamReader(f, emit_chunks=True, validate_crcs=False, record_size_limit=1 << 30).records
         pos, in_summary = len(_MAGIC), False
+        report.end_offset = pos  # the magic is whole
         while True:
             try:
                 rec = next(records)

@@ -300,3 +300,13 @@ def test_a_file_cut_between_two_records_says_what_was_lost_not_the_0_bytes_after
     assert not report.complete and report.lost_bytes == 0
     [line] = report.loss_messages()
     assert "not finished" in line and "ends on a record boundary" in line and "the 0 bytes" not in line
+
+
+def test_a_file_of_the_magic_alone_loses_no_byte_of_it(recording, tmp_path):
+    from tactrl.record._reader import ScanReport, scan
+
+    cut = tmp_path / "magic.mcap"
+    cut.write_bytes(recording[0].read_bytes()[:8])  # the writer was killed right after opening the file
+    list(scan(cut, report := ScanReport(cut)))
+    assert (report.end_offset, report.lost_bytes, report.messages) == (8, 0, 0)
+    assert "up to byte 8 of 8" in report.loss_messages()[0]
