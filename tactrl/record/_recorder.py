@@ -191,12 +191,12 @@ def _leaf(cls: type) -> bool:
 def _on_signal(signum: int, frame) -> None:
     """Close every open recorder (waiting for a write in progress on another thread), then pass the signal
     on to the handler before ours. A recorder whose write or close this handler interrupted, on this very
-    thread, is closed by that call as it returns, which then passes the signal on."""
+    thread, is closed by that call as it returns, which then passes the signal on (after any deferred before)."""
     prev, recs = _SAVED.get(signum, signal.SIG_DFL), list(_OPEN.values())
     for r in recs:
         r._pending_close = "signal"
         if r._held_here():
-            r._pending_signal = (signum, frame, prev)
+            r._pending_signals.append((signum, frame, prev))
     for r in recs:
         log.warning("%s: closing the recording on %s", r.path, signal.Signals(signum).name)
         r.close("signal")  # returns at once where the handler interrupted that recorder's own call
@@ -262,10 +262,14 @@ class Recorder:
         self._streams: dict[int, _Stream] = {}
         self._warned: set[Key] = set()
         self._closed, self._live_host = False, live_host
-        self._lock = threading.Lock()  # held for the whole of write / end_episode / flush / close, by ``_owner``
-        # (a thread id); ``_pending_close``/``_signal``: a close a signal asked for, a signal to pass on after it
-        self._owner = self._pending_close = self._pending_signal = None
-        self._handover: set[int] = set()  # threads taking or giving back the lock (holding it, no owner named)
+        # held for the whole of write / end_episode / flush / close; an RLock only to ask whether this thread
+        # holds it (``_is_owned``, atomic with taking it), never taken twice: a handler on top of the call defers
+        self._lock = threading.RLock()
+        self._pending_close, self._pending_signals = None, []  # a close a signal asked for; signals to pass on
+        if handle_signals and threading.current_thread() is not threading.main_thread() and \
+                signal.getsignal(signal.SIGINT) is not _on_signal:
+            log.warning("%s: made on a worker thread, the recorder is not closed on SIGINT/SIGTERM until one is "
+                        "made on the main thread (only it may set signal handlers)", self.path)
         self._sink = self._open_sink(chunk_size, compression, crc, chunked,
                                      (live_host, int(live_port)) if live else None)
         try:
@@ -325,36 +329,29 @@ class Recorder:
     def _locked(self):
         """Hold the recorder for one call; on the way out, a close a signal asked for meanwhile is done, and a
         signal whose handler interrupted this very call is passed on once the file is closed."""
-        me = threading.get_ident()
         if self._held_here():  # e.g. a signal handler of the caller's calling write
             raise RecordingError("Recorder used re-entrantly (from a signal handler?) while writing or closing",
                                  path=self.path)
-        self._handover.add(me)  # until the discard, a lock held with no owner named may be ours (_held_here)
-        try:
-            self._lock.acquire()
-            self._owner = me
-        finally:
-            self._handover.discard(me)
+        self._lock.acquire()
         try:
             yield
         finally:
-            self._handover.add(me)
-            try:
-                self._owner = None
-                self._lock.release()
-            finally:
-                self._handover.discard(me)
+            self._lock.release()
             if self._pending_close is not None and not self._closed:
                 self.close(self._pending_close)
             if self._closed:
                 _OPEN.pop(id(self), None)
                 if not _OPEN:  # no recorder open: put the handlers before ours back
                     restore(_on_signal, _SAVED)
-            # a deferred signal acts on the main thread (where handlers run and deferred it), never on a worker
-            main = threading.current_thread() is threading.main_thread()
-            if self._closed and self._pending_signal is not None and main:
-                pending, self._pending_signal = self._pending_signal, None
-                pass_on(*pending, _SAVED)
+            if self._closed and self._pending_signals:  # deferred by a handler on this thread, so on the main one
+                pending, self._pending_signals, raised = self._pending_signals, [], None
+                for sig in pending:  # each acts, in order (a SIGINT after a deferred SIGTERM does not mask it)
+                    try:
+                        pass_on(*sig, _SAVED)
+                    except BaseException as err:
+                        raised = raised or err
+                if raised is not None:
+                    raise raised
 
     def _channel(self, role: str, key: Key, t: torch.Tensor) -> _Channel:
         shape = tuple(int(s) for s in t.shape[2:])
@@ -581,9 +578,7 @@ class Recorder:
 
     def close(self, reason: str = "closed") -> None:
         """End open episodes, write the summary (index, statistics) and close the file. Idempotent; waits
-        for a ``write`` in progress on another thread."""
-        if self._closed:
-            return
+        for a ``write`` or ``close`` in progress on another thread."""
         if self._held_here():  # a signal handler interrupting our own write/close
             self._pending_close = reason
             return
@@ -598,11 +593,9 @@ class Recorder:
                     self.stats.messages_durable = self.stats.messages
 
     def _held_here(self) -> bool:
-        """This thread holds the lock: as its owner, or in the instant of taking or giving it back (held, no
-        owner named). A signal handler running on it must not wait for the lock, which would never come;
-        one on a thread that only waits for another's lock (an owner is named) waits its turn."""
-        return self._owner == threading.get_ident() or (
-            self._owner is None and self._lock.locked() and threading.get_ident() in self._handover)
+        """This thread holds the lock (so a signal handler running on it must not wait for it); one that waits
+        for another thread's call waits its turn."""
+        return self._lock._is_owned()  # CPython's RLock (C and Python versions); threading.Condition relies on it
 
     @property
     def closed(self) -> bool:

@@ -230,7 +230,7 @@ _HANDOVER_CHILD = textwrap.dedent("""
 
     class Lock:  # the recorder's lock, with a SIGINT handled while it changes hands (the lock held, no owner)
         def __init__(self):
-            self.real, self.armed = threading.Lock(), False
+            self.real, self.armed = threading.RLock(), False
 
         def acquire(self, *a):
             got = self.real.acquire(*a)
@@ -241,8 +241,8 @@ _HANDOVER_CHILD = textwrap.dedent("""
             self.fire("release")
             self.real.release()
 
-        def locked(self):
-            return self.real.locked()
+        def _is_owned(self):
+            return self.real._is_owned()
 
         def fire(self, where):
             if self.armed and where == side:
@@ -352,3 +352,61 @@ def test_a_signal_while_the_main_thread_waits_for_a_workers_write(tmp_path, case
     eps = _complete(out)
     # the worker's 4 steps; the interrupted write never wrote; raising_handler: the later write's 4 too
     assert sum(e.length for e in eps) == (4 if case == "sigint" else 8) and eps[-1].reason == "signal"
+
+
+_SIGTERM_CHILD = textwrap.dedent("""
+    import signal, sys, threading, time
+    sys.path.insert(0, {here!r})
+    import torch
+    from _writer_child import step_td
+    from tactrl.record import Recorder
+
+    out, case = sys.argv[1], sys.argv[2]
+    seq = lambda k0: torch.stack([step_td(0, k) for k in range(k0, k0 + 4)])
+    rec = Recorder(out, flush_s=None)
+    rec.write(seq(0))
+    if case == "close_on_a_worker":  # a worker is writing the summary (slowly) when SIGTERM comes
+        sink_close, closing = rec._sink.close, threading.Event()
+
+        def slow_close():
+            closing.set()
+            time.sleep(1.0)
+            sink_close()
+
+        rec._sink.close = slow_close
+        threading.Thread(target=rec.close).start()
+        closing.wait()
+        signal.raise_signal(signal.SIGTERM)
+        time.sleep(2)
+    else:  # SIGTERM, then SIGINT, both during the main thread's own write: both deferred, SIGTERM acts
+        write_row = rec._write_row
+
+        def twice(*a, **k):
+            signal.raise_signal(signal.SIGTERM)
+            (lambda: None)()
+            signal.raise_signal(signal.SIGINT)
+            (lambda: None)()
+            return write_row(*a, **k)
+
+        rec._write_row = twice
+        try:
+            rec.write(seq(4))
+        except KeyboardInterrupt:
+            pass
+        time.sleep(2)
+    sys.exit(3)  # SIGTERM did not act
+""")
+
+
+@pytest.mark.parametrize("case, steps", [("close_on_a_worker", 4), ("a_sigint_after_a_deferred_sigterm", 8)])
+def test_sigterm_kills_the_process_only_once_the_file_is_complete(tmp_path, case, steps):
+    # close_on_a_worker: the handler took the closing recorder for closed and killed the process mid-summary;
+    # the second case: the later SIGINT replaced the deferred SIGTERM (KeyboardInterrupt caught, exit 3)
+    script = tmp_path / "sigterm_child.py"
+    script.write_text(_SIGTERM_CHILD.format(here=str(HERE)))
+    out = tmp_path / "w.mcap"
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.run([sys.executable, str(script), str(out), case], env=env, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == -signal.SIGTERM, (proc.returncode, proc.stderr[-3000:])
+    assert sum(e.length for e in _complete(out)) == steps
