@@ -343,7 +343,8 @@ class Recorder:
                 _OPEN.pop(id(self), None)
                 if not _OPEN:  # no recorder open: put the handlers before ours back
                     restore(_on_signal, _SAVED)
-            if self._closed and self._pending_signals:  # deferred by a handler on this thread, so on the main one
+            main = threading.current_thread() is threading.main_thread()  # where handlers run, so defer
+            if self._closed and self._pending_signals and main:  # (a worker's call ending meanwhile leaves them)
                 pending, self._pending_signals, raised = self._pending_signals, [], None
                 for sig in pending:  # each acts, in order (a SIGINT after a deferred SIGTERM does not mask it)
                     try:
