@@ -179,8 +179,10 @@ def _mjcf_files(model_path: str | Path) -> list[Path]:
 # ---------------------------------------------------------------- signals: one handler for every open recorder
 _OPEN: dict[int, Recorder] = {}
 _SAVED: dict[int, Any] = {}       # signum -> the handler before ours, while ours is in the chain
-if hasattr(os, "register_at_fork"):
-    os.register_at_fork(after_in_child=_OPEN.clear)  # a forked child has no recorder of its own to close
+_DEFERRED: list[tuple] = []       # (signum, frame, handler before ours) not acted on yet: see _act_deferred
+_HANDLING = [0]                   # our handlers running (their closes must not act on _DEFERRED midway)
+if hasattr(os, "register_at_fork"):  # a forked child has no recorder of its own to close, nor signals to pass on
+    os.register_at_fork(after_in_child=lambda: (_OPEN.clear(), _DEFERRED.clear()))
 
 
 def _leaf(cls: type) -> bool:
@@ -191,17 +193,41 @@ def _leaf(cls: type) -> bool:
 def _on_signal(signum: int, frame) -> None:
     """Close every open recorder (waiting for a write in progress on another thread), then pass the signal
     on to the handler before ours. A recorder whose write or close this handler interrupted, on this very
-    thread, is closed by that call as it returns, which then passes the signal on (after any deferred before)."""
-    prev, recs = _SAVED.get(signum, signal.SIG_DFL), list(_OPEN.values())
-    for r in recs:
-        r._pending_close = "signal"
-        if r._held_here():
-            r._pending_signals.append((signum, frame, prev))
-    for r in recs:
-        log.warning("%s: closing the recording on %s", r.path, signal.Signals(signum).name)
-        r.close("signal")  # returns at once where the handler interrupted that recorder's own call
-    if not any(r._held_here() for r in recs):
-        pass_on(signum, frame, prev, _SAVED)
+    thread, is closed by that call as it returns; the signal acts once no such call is left."""
+    _DEFERRED.append((signum, frame, _SAVED.get(signum, signal.SIG_DFL)))
+    recs, errors = list(_OPEN.values()), []
+    _HANDLING[0] += 1
+    try:
+        for r in recs:
+            r._pending_close = "signal"
+        for r in recs:
+            log.warning("%s: closing the recording on %s", r.path, signal.Signals(signum).name)
+            try:
+                r.close("signal")  # returns at once where the handler interrupted that recorder's own call
+            except Exception as err:  # the other files still get closed
+                errors.append(err)
+    finally:
+        _HANDLING[0] -= 1
+    _act_deferred()
+    if errors:
+        raise errors[0]
+
+
+def _act_deferred() -> None:
+    """Pass on, in order, the signals handlers deferred (each acts once: a SIGINT does not mask a SIGTERM), once
+    this is the main thread, no handler of ours is still closing files and no recorder call of it is open."""
+    if not _DEFERRED or _HANDLING[0] or threading.current_thread() is not threading.main_thread() or \
+            any(r._held_here() for r in list(_OPEN.values())):
+        return
+    pending, raised = _DEFERRED[:], None
+    del _DEFERRED[:]
+    for sig in pending:
+        try:
+            pass_on(*sig, _SAVED)
+        except BaseException as err:
+            raised = raised or err
+    if raised is not None:
+        raise raised
 
 
 class Recorder:
@@ -265,7 +291,7 @@ class Recorder:
         # held for the whole of write / end_episode / flush / close; an RLock only to ask whether this thread
         # holds it (``_is_owned``, atomic with taking it), never taken twice: a handler on top of the call defers
         self._lock = threading.RLock()
-        self._pending_close, self._pending_signals = None, []  # a close a signal asked for; signals to pass on
+        self._pending_close = None  # a close a signal asked for, done as the call it interrupted returns
         if handle_signals and threading.current_thread() is not threading.main_thread() and \
                 signal.getsignal(signal.SIGINT) is not _on_signal:
             log.warning("%s: made on a worker thread, the recorder is not closed on SIGINT/SIGTERM until one is "
@@ -343,16 +369,7 @@ class Recorder:
                 _OPEN.pop(id(self), None)
                 if not _OPEN:  # no recorder open: put the handlers before ours back
                     restore(_on_signal, _SAVED)
-            main = threading.current_thread() is threading.main_thread()  # where handlers run, so defer
-            if self._closed and self._pending_signals and main:  # (a worker's call ending meanwhile leaves them)
-                pending, self._pending_signals, raised = self._pending_signals, [], None
-                for sig in pending:  # each acts, in order (a SIGINT after a deferred SIGTERM does not mask it)
-                    try:
-                        pass_on(*sig, _SAVED)
-                    except BaseException as err:
-                        raised = raised or err
-                if raised is not None:
-                    raise raised
+            _act_deferred()
 
     def _channel(self, role: str, key: Key, t: torch.Tensor) -> _Channel:
         shape = tuple(int(s) for s in t.shape[2:])

@@ -410,3 +410,75 @@ def test_sigterm_kills_the_process_only_once_the_file_is_complete(tmp_path, case
                           timeout=60)
     assert proc.returncode == -signal.SIGTERM, (proc.returncode, proc.stderr[-3000:])
     assert sum(e.length for e in _complete(out)) == steps
+
+
+_QUEUE_CHILD = textwrap.dedent("""
+    import signal, sys, threading
+    sys.path.insert(0, {here!r})
+    import torch
+    from _writer_child import step_td
+    from tactrl.record import Recorder
+
+    out, case = sys.argv[1], sys.argv[2]
+    seq = lambda k0: torch.stack([step_td(0, k) for k in range(k0, k0 + 4)])
+    calls = []
+
+    def before(signum, frame):  # the handler below ours: counts what reaches it
+        calls.append(signal.Signals(signum).name)
+        raise KeyboardInterrupt
+
+    if case == "nested":
+        signal.signal(signal.SIGINT, before)
+    rec1, rec2 = Recorder(out + ".1.mcap", flush_s=None), Recorder(out + ".2.mcap", flush_s=None)
+
+    fired = []
+
+    def fire(sig):
+        fired.append(sig)
+        signal.raise_signal(sig)
+        (lambda: None)()  # a Python call: the handler runs here
+
+    if case == "sigterm_after_a_deferred_sigint":  # SIGTERM lands after the write's release, before its close
+        class Lock:
+            def __init__(self):
+                self.real, self.armed = threading.RLock(), True
+
+            def acquire(self, *a):
+                return self.real.acquire(*a)
+
+            def _is_owned(self):
+                return self.real._is_owned()
+
+            def release(self):
+                self.real.release()
+                if self.armed and fired:  # the write's own release, after the SIGINT it deferred
+                    self.armed = False
+                    fire(signal.SIGTERM)
+
+        rec1._lock = Lock()
+        write_row = rec1._write_row
+        rec1._write_row = lambda *a, **k: (fire(signal.SIGINT), write_row(*a, **k))[1]
+    else:  # rec1's write writes rec2 (both held by the main thread) when SIGINT comes
+        row1, row2 = rec1._write_row, rec2._write_row
+        rec1._write_row = lambda *a, **k: (rec2.write(seq(100)), row1(*a, **k))[1]
+        rec2._write_row = lambda *a, **k: (fire(signal.SIGINT), row2(*a, **k))[1]
+    try:
+        rec1.write(seq(0))
+    except KeyboardInterrupt:
+        print("KeyboardInterrupt", *calls, rec1.closed, rec2.closed)
+""")
+
+
+@pytest.mark.parametrize("case, rc, stdout", [
+    ("sigterm_after_a_deferred_sigint", -signal.SIGTERM, ""),  # the SIGINT's KeyboardInterrupt masked the SIGTERM
+    ("nested", 0, "KeyboardInterrupt SIGINT True True"),       # passed on once per recorder held: twice
+])
+def test_each_signal_acts_once_after_every_file_is_closed(tmp_path, case, rc, stdout):
+    script = tmp_path / "queue_child.py"
+    script.write_text(_QUEUE_CHILD.format(here=str(HERE)))
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.run([sys.executable, str(script), str(tmp_path / "w"), case], env=env, capture_output=True,
+                          text=True, timeout=60)
+    assert (proc.returncode, proc.stdout.strip()) == (rc, stdout), proc.stderr[-3000:]
+    for i in (1, 2):
+        _complete(tmp_path / f"w.{i}.mcap")
