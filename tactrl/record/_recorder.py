@@ -353,8 +353,8 @@ class Recorder:
 
     @contextmanager
     def _locked(self):
-        """Hold the recorder for one call; on the way out, a close a signal asked for meanwhile is done, and a
-        signal whose handler interrupted this very call is passed on once the file is closed."""
+        """Hold the recorder for one call; on the way out, a close a signal asked for meanwhile is done, and the
+        signals deferred because their handler interrupted this call act (:func:`_act_deferred`)."""
         if self._held_here():  # e.g. a signal handler of the caller's calling write
             raise RecordingError("Recorder used re-entrantly (from a signal handler?) while writing or closing",
                                  path=self.path)
