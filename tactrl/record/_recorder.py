@@ -208,9 +208,19 @@ def _on_signal(signum: int, frame) -> None:
                 errors.append(err)
     finally:
         _HANDLING[0] -= 1
-    _act_deferred()
+    _settle()
     if errors:
         raise errors[0]
+
+
+def _settle() -> None:
+    """Act on the deferred signals where :func:`_act_deferred` may; then, with no recorder open and nothing left
+    to act on, put the handlers before ours back (not before: a second signal in between would find them)."""
+    try:
+        _act_deferred()
+    finally:
+        if not _OPEN and not _DEFERRED and not _HANDLING[0]:
+            restore(_on_signal, _SAVED)
 
 
 def _act_deferred() -> None:
@@ -367,9 +377,7 @@ class Recorder:
                 self.close(self._pending_close)
             if self._closed:
                 _OPEN.pop(id(self), None)
-                if not _OPEN:  # no recorder open: put the handlers before ours back
-                    restore(_on_signal, _SAVED)
-            _act_deferred()
+            _settle()
 
     def _channel(self, role: str, key: Key, t: torch.Tensor) -> _Channel:
         shape = tuple(int(s) for s in t.shape[2:])

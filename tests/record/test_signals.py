@@ -482,3 +482,50 @@ def test_each_signal_acts_once_after_every_file_is_closed(tmp_path, case, rc, st
     assert (proc.returncode, proc.stdout.strip()) == (rc, stdout), proc.stderr[-3000:]
     for i in (1, 2):
         _complete(tmp_path / f"w.{i}.mcap")
+
+
+_RESTORE_CHILD = textwrap.dedent("""
+    import os, signal, sys
+    sys.path.insert(0, {here!r})
+    import torch
+    from _writer_child import step_td
+    from tactrl.record import Recorder
+    from tactrl.record import _recorder
+
+    out = sys.argv[1]
+    seq = lambda: torch.stack([step_td(0, k) for k in range(4)])
+    rec = Recorder(out + ".1.mcap", flush_s=None)
+    restore, write_row, second = _recorder.restore, rec._write_row, []
+
+    def restore_then_a_second_sigint(*a):  # a second Ctrl-C right after the handlers before ours are back
+        restore(*a)
+        if not second:
+            second.append(1)
+            os.kill(os.getpid(), signal.SIGINT)
+            (lambda: None)()
+
+    _recorder.restore = restore_then_a_second_sigint
+    rec._write_row = lambda *a, **k: (os.kill(os.getpid(), signal.SIGINT), (lambda: None)(), write_row(*a, **k))[2]
+    try:
+        rec.write(seq())
+    except KeyboardInterrupt:
+        print("KeyboardInterrupt", end=" ")
+    _recorder.restore = restore
+    print(len(_recorder._DEFERRED), end=" ")  # nothing left to act later, on another recorder's call
+    with Recorder(out + ".2.mcap", flush_s=None) as rec2:
+        rec2.write(seq())
+    print("later_recorder_ok")
+""")
+
+
+def test_a_second_sigint_as_the_handlers_are_put_back_leaves_no_signal_behind(tmp_path):
+    # the first SIGINT stayed queued and raised KeyboardInterrupt later inside an unrelated recorder's write
+    script = tmp_path / "restore_child.py"
+    script.write_text(_RESTORE_CHILD.format(here=str(HERE)))
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    proc = subprocess.run([sys.executable, str(script), str(tmp_path / "w")], env=env, capture_output=True,
+                          text=True, timeout=60)
+    assert (proc.returncode, proc.stdout.split()) == (0, ["KeyboardInterrupt", "0", "later_recorder_ok"]), \
+        proc.stderr[-3000:]
+    assert [e.reason for e in _complete(tmp_path / "w.1.mcap")] == ["signal"]
+    _complete(tmp_path / "w.2.mcap")
