@@ -42,6 +42,15 @@ def handlers():
             signal.signal(s, h)
 
 
+def _run_child(tmp_path: Path, source: str, *args: object, timeout: float = 60) -> subprocess.CompletedProcess:
+    """Run a child script (``source``, ``{here}`` filled in) in a fresh interpreter with this checkout on its path."""
+    script = tmp_path / "child.py"
+    script.write_text(source.format(here=str(HERE)))
+    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
+    return subprocess.run([sys.executable, str(script), *map(str, args)], env=env, capture_output=True, text=True,
+                          timeout=timeout)
+
+
 def _complete(path: Path) -> list:
     assert inspect_recording(path)["status"] == "complete"
     with warnings.catch_warnings():
@@ -87,12 +96,8 @@ _THREAD_CHILD = textwrap.dedent("""
 
 
 def test_sigterm_during_a_worker_thread_write_closes_the_file_then_kills_the_process(tmp_path):
-    script = tmp_path / "thread_child.py"
-    script.write_text(_THREAD_CHILD.format(here=str(HERE)))
     out, status = tmp_path / "w.mcap", tmp_path / "status"
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    proc = subprocess.run([sys.executable, str(script), str(out), str(status)], env=env, capture_output=True,
-                          text=True, timeout=120)
+    proc = _run_child(tmp_path, _THREAD_CHILD, out, status, timeout=120)
     assert proc.returncode == -signal.SIGTERM, (proc.returncode, proc.stderr[-3000:])
     assert "Traceback" not in proc.stderr, proc.stderr[-3000:]
     assert status.read_text().split() == ["False", "signal", "worker"]  # deferred, not closed mid-write
@@ -263,13 +268,9 @@ _HANDOVER_CHILD = textwrap.dedent("""
 @pytest.mark.parametrize("side", ["acquire", "release"])
 def test_a_signal_while_the_lock_changes_hands_closes_the_file_without_a_deadlock(tmp_path, side):
     # the handler ran with the lock held and no owner named yet (or any more): close() waited on the lock forever
-    script = tmp_path / "handover_child.py"
-    script.write_text(_HANDOVER_CHILD.format(here=str(HERE)))
     out = tmp_path / "w.mcap"
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
     try:
-        proc = subprocess.run([sys.executable, str(script), str(out), side], env=env, capture_output=True,
-                              text=True, timeout=30)
+        proc = _run_child(tmp_path, _HANDOVER_CHILD, out, side, timeout=30)
     except subprocess.TimeoutExpired:
         pytest.fail(f"a SIGINT handled as the recorder's lock was {side}d deadlocked the process")
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -341,12 +342,8 @@ _WAITING_CHILD = textwrap.dedent("""
     ("raising_handler", "main:TimeoutError worker:ok later_sigint:KeyboardInterrupt closed:True"),
 ])
 def test_a_signal_while_the_main_thread_waits_for_a_workers_write(tmp_path, case, expected):
-    script = tmp_path / "waiting_child.py"
-    script.write_text(_WAITING_CHILD.format(here=str(HERE)))
     out = tmp_path / "w.mcap"
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    proc = subprocess.run([sys.executable, str(script), str(out), case], env=env, capture_output=True, text=True,
-                          timeout=60)
+    proc = _run_child(tmp_path, _WAITING_CHILD, out, case)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert proc.stdout.split() == expected.split(), (proc.stdout, proc.stderr[-3000:])
     eps = _complete(out)
@@ -402,12 +399,8 @@ _SIGTERM_CHILD = textwrap.dedent("""
 def test_sigterm_kills_the_process_only_once_the_file_is_complete(tmp_path, case, steps):
     # close_on_a_worker: the handler took the closing recorder for closed and killed the process mid-summary;
     # the second case: the later SIGINT replaced the deferred SIGTERM (KeyboardInterrupt caught, exit 3)
-    script = tmp_path / "sigterm_child.py"
-    script.write_text(_SIGTERM_CHILD.format(here=str(HERE)))
     out = tmp_path / "w.mcap"
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    proc = subprocess.run([sys.executable, str(script), str(out), case], env=env, capture_output=True, text=True,
-                          timeout=60)
+    proc = _run_child(tmp_path, _SIGTERM_CHILD, out, case)
     assert proc.returncode == -signal.SIGTERM, (proc.returncode, proc.stderr[-3000:])
     assert sum(e.length for e in _complete(out)) == steps
 
@@ -474,11 +467,7 @@ _QUEUE_CHILD = textwrap.dedent("""
     ("nested", 0, "KeyboardInterrupt SIGINT True True"),       # passed on once per recorder held: twice
 ])
 def test_each_signal_acts_once_after_every_file_is_closed(tmp_path, case, rc, stdout):
-    script = tmp_path / "queue_child.py"
-    script.write_text(_QUEUE_CHILD.format(here=str(HERE)))
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    proc = subprocess.run([sys.executable, str(script), str(tmp_path / "w"), case], env=env, capture_output=True,
-                          text=True, timeout=60)
+    proc = _run_child(tmp_path, _QUEUE_CHILD, tmp_path / "w", case)
     assert (proc.returncode, proc.stdout.strip()) == (rc, stdout), proc.stderr[-3000:]
     for i in (1, 2):
         _complete(tmp_path / f"w.{i}.mcap")
@@ -520,11 +509,7 @@ _RESTORE_CHILD = textwrap.dedent("""
 
 def test_a_second_sigint_as_the_handlers_are_put_back_leaves_no_signal_behind(tmp_path):
     # the first SIGINT stayed queued and raised KeyboardInterrupt later inside an unrelated recorder's write
-    script = tmp_path / "restore_child.py"
-    script.write_text(_RESTORE_CHILD.format(here=str(HERE)))
-    env = {**os.environ, "PYTHONPATH": str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", "")}
-    proc = subprocess.run([sys.executable, str(script), str(tmp_path / "w")], env=env, capture_output=True,
-                          text=True, timeout=60)
+    proc = _run_child(tmp_path, _RESTORE_CHILD, tmp_path / "w")
     assert (proc.returncode, proc.stdout.split()) == (0, ["KeyboardInterrupt", "0", "later_recorder_ok"]), \
         proc.stderr[-3000:]
     assert [e.reason for e in _complete(tmp_path / "w.1.mcap")] == ["signal"]
