@@ -20,7 +20,7 @@ from torchrl.data.replay_buffers import ImmutableDatasetWriter, RandomSampler, S
 from ._errors import RecordingError, RecordingLossWarning
 from ._reader import iter_episodes, recording_files
 from ._recorder import TRAJ_KEY
-from ._schema import as_key
+from ._schema import as_topic
 
 MARKER = ".tactrl-mcap-dataset"  # written into every dataset root tactrl builds
 
@@ -51,13 +51,13 @@ class McapDataset(BaseDatasetExperienceReplay):
                                                           ("recording", "traj_ids"), TRAJ_KEY)
 
     def __init__(self, paths: str | Path | Iterable[str | Path], batch_size: int | None = None, *,
-                 slice_len: int | None = None, root: str | Path | None = None, topics: Iterable[str | Iterable[str]] | None = None,
-                 start_s: float | None = None, end_s: float | None = None, strict: bool = False, min_length: int = 1,
+                 slice_len: int | None = None, root: str | Path | None = None,
+                 topics: Iterable[str | Iterable[str]] | None = None, start_s: float | None = None, end_s: float | None = None, strict: bool = False, min_length: int = 1,
                  rebuild: bool = False, sampler: Sampler | None = None, transform: Callable | None = None,
                  prefetch: int | None = None, pin_memory: bool = False) -> None:
         self.files = recording_files(paths)
-        self.filters = {"topics": None if topics is None else sorted({"/" + "/".join(as_key(t)) for t in topics}), "start_s": start_s, "end_s": end_s,
-                        "strict": strict, "min_length": int(min_length)}
+        self.filters = {"topics": None if topics is None else sorted({as_topic(t) for t in topics}),
+                        "start_s": start_s, "end_s": end_s, "strict": strict, "min_length": int(min_length)}
         h = hashlib.sha1(json.dumps(self.filters, sort_keys=True).encode())
         for f in self.files:
             h.update(f"{f.resolve()}|{f.stat().st_size}|{f.stat().st_mtime_ns}\n".encode())

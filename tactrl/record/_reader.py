@@ -35,7 +35,7 @@ from ._errors import (
     TruncatedRecordingError, UnknownSchemaError,
 )
 from ._schema import (
-    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, Episode, TensorView, as_key, from_wire, parse_shape,
+    ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, Episode, TensorView, as_topic, from_wire, parse_shape,
     schema_wire, shape_bytes, torch_dtype,
 )
 
@@ -402,7 +402,7 @@ def iter_episodes(paths: str | Path | Iterable[str | Path], *, topics: Iterable[
     Damage (a cut-off file, a bad chunk, lost steps) gives :class:`RecordingLossWarning` naming it.
     """
     window = tuple(None if s is None else int(round(s * 1e9)) for s in (start_s, end_s))
-    want = None if topics is None else {"/" + "/".join(as_key(t)) for t in topics}
+    want = None if topics is None else {as_topic(t) for t in topics}
     for path in recording_files(paths):
         rep = report if report is not None else ScanReport(path)
         summary, rep.summary_error = check_summary(path)

@@ -127,3 +127,8 @@ def from_wire(arr: np.ndarray, dtype: torch.dtype) -> torch.Tensor:
 def as_key(key: str | Iterable[str]) -> tuple[str, ...]:
     """``"tactile/markers"``, ``"/tactile/markers"`` or ``("tactile","markers")`` -> ``("tactile","markers")``."""
     return tuple(p for p in key.split("/") if p) if isinstance(key, str) else tuple(key)
+
+
+def as_topic(key: str | Iterable[str]) -> str:
+    """Any form :func:`as_key` takes -> the channel topic ``"/tactile/markers"``."""
+    return "/" + "/".join(as_key(key))
