@@ -377,7 +377,8 @@ class Recorder:
                 self.close(self._pending_close)
             if self._closed:
                 _OPEN.pop(id(self), None)
-            _settle()
+            if self._closed or _DEFERRED:  # nothing to settle after an ordinary write
+                _settle()
 
     def _channel(self, role: str, key: Key, t: torch.Tensor) -> _Channel:
         shape = tuple(int(s) for s in t.shape[2:])
