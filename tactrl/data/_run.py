@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import logging
+from collections.abc import Iterable
 from contextlib import ExitStack
 from functools import partial
 from pathlib import Path
@@ -69,7 +70,7 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         # the buffer's own "index" key is not collected data: the re-recorded episodes leave it out
         earlier = buffer[: done.pairs].exclude("index").reshape(done.episodes, episode_steps) if done.episodes else None
         hooks = [] if finished else open_recorder_hooks(cfg, run, params, stack,
-                                                        model_path=getattr(probe, "model_path", None), earlier=earlier)
+                                                        attachments=getattr(probe, "mjcf_attachments", list)(), earlier=earlier)
         collect = (partial(collect_episodes_ray, cfg.env, workers=n_envs, ray_cfg=c.ray) if backend == "ray"
                    else partial(collect_episodes, make_env))
         stats = collect(policy, episodes=int(c.rollouts), episode_steps=episode_steps,
@@ -183,9 +184,10 @@ def open_configured_recorder(recorder_cfg: DictConfig | None, folder: Path, file
 
 
 def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], stack: ExitStack,
-                        model_path: str | Path | None = None, earlier: Any | None = None) -> list:
+                        attachments: Iterable[tuple[str, bytes, str]] = (), earlier: Any | None = None) -> list:
     """Batch hooks for ``cfg.recorder``: ``off`` none; ``mcap`` a :class:`tactrl.record.Recorder` writing each
-    batch to ``recordings/`` with the resolved config, params and MJCF model (closed with ``stack``).
+    batch to ``recordings/`` with the resolved config, params and ``attachments`` (the env's MJCF; closed with
+    ``stack``).
 
     ``earlier``: on resume, the episodes already in the buffer ``[E, T]``. The interrupted recordings
     (which may hold a cut-off or a not-yet-checkpointed episode that the resumed run collects again) are
@@ -204,7 +206,7 @@ def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], st
             log.warning("resume: kept the interrupted recording %s aside as %s", old.name, aside.name)
     recorder = stack.enter_context(open_configured_recorder(
         cfg.recorder, run.recordings, config=OmegaConf.to_container(cfg, resolve=True), params=params,
-        model_path=model_path))
+        attachments=attachments))
     if earlier is not None:
         for episode in earlier:  # [T] each, in collection order
             recorder.write(episode.unsqueeze(0))

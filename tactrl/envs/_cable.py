@@ -41,7 +41,9 @@ from ._cable_task import cable_frame, cable_specs
 from ._task import observation_leaves, step_output
 from ._seeding import EpisodeSeeder
 from ._motion import ArmTracking, ArmTrackingParams
-from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
+from ._mujoco import (
+    InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, mjcf_attachments, name2id,
+)
 from ._validation import check_action, coerce_params
 from ._workspace import PolarWorkspace
 
@@ -631,6 +633,11 @@ class CableEnv(MjEnvCommon, EnvBase):
             log.warning("CableEnv: truncating episode at step %d: MuJoCo instability (%s)", self._steps, reason)
         flag = lambda b: np.array([bool(b)])  # noqa: E731
         return self._observation(applied, flag(projected), flag(clipped), flag(slipped), flag(reason is not None))
+
+    def mjcf_attachments(self) -> list[tuple[str, bytes, str]]:
+        """The MJCF scene this env runs and every file it includes, as ``(name, bytes, media type)``
+        triples, for recordings."""
+        return mjcf_attachments(self.model_path)
 
     def params_dict(self) -> dict[str, Any]:
         """World and sensor parameters, for recordings and summaries."""

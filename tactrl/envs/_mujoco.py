@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
+from xml.etree import ElementTree
 
 import mujoco
 import numpy as np
@@ -19,6 +20,22 @@ _FATAL_WARNINGS = {
     mujoco.mjtWarning.mjWARN_CNSTRFULL: "constraint buffer full",
     mujoco.mjtWarning.mjWARN_INERTIA: "non-positive-definite inertia",
 }
+
+
+def mjcf_attachments(model_path: str | Path) -> list[tuple[str, bytes, str]]:
+    """``model_path`` and every file it ``<include>``s (recursively, relative to the including file) as
+    ``(mjcf/<name>, bytes, media type)`` triples for a recording's attachments, names relative to its folder."""
+    seen: list[Path] = []
+    todo = [Path(model_path).resolve()]
+    if not todo[0].is_file():
+        raise FileNotFoundError(f"MJCF model not found: {model_path}")
+    while todo:
+        p = todo.pop(0)
+        if p not in seen and p.is_file():
+            seen.append(p)
+            todo += [(p.parent / i.get("file", "")).resolve() for i in ElementTree.parse(p).getroot().iter("include")]
+    return [(f"mjcf/{f.relative_to(seen[0].parent).as_posix() if f.is_relative_to(seen[0].parent) else f.name}",
+             f.read_bytes(), "application/xml") for f in seen]
 
 
 def keep_failed_state(model: mujoco.MjModel) -> mujoco.MjModel:

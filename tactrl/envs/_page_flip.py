@@ -21,7 +21,9 @@ from torchrl.envs import EnvBase
 
 from ..primitives import FlipGeometry, PlanarArm
 from ..sensors import BioTacModel, BioTacParams, FingertipContacts
-from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
+from ._mujoco import (
+    InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, mjcf_attachments, name2id,
+)
 from ._page_task import FINGERS, JOINTS, page_frame, page_specs
 from ._page_world import PageWorldParams, page_flip_mjcf, page_flip_scene
 from ._seeding import RESET_SEED_KEY, EpisodeSeeder
@@ -462,8 +464,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
         ``(name, bytes, media type)`` triples, for recordings."""
         w = self.world
         if w.model_path:
-            path = Path(w.model_path)
-            return [(f"mjcf/{path.name}", path.read_bytes(), "application/xml")]
+            return mjcf_attachments(w.model_path)
         return [("mjcf/scene.xml", page_flip_scene("page_flip.xml").encode(), "application/xml"),
                 ("mjcf/page_flip.xml", page_flip_mjcf(w).encode(), "application/xml")]
 

@@ -30,7 +30,6 @@ from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
-from xml.etree import ElementTree
 
 import foxglove
 import numpy as np
@@ -97,7 +96,6 @@ class _Channel:
     step_bytes: int                 # wire bytes per step
     parts: tuple[tuple[bytes, int, int, int], ...]  # per message of a step: constant head (sample field, shape,
     #                                 data header), log-time offset (ns), its bytes' span in the step's bytes
-    part_bytes: int                 # the heads' and data bytes of one step's messages
     log: Callable[[bytes, int], None]
 
 
@@ -164,22 +162,10 @@ def _git_revision() -> dict[str, str]:
     return {"revision": rev, "dirty": str(bool(dirty)).lower()}
 
 
-def _mjcf_files(model_path: str | Path) -> list[Path]:
-    """``model_path`` and every file it ``<include>``s (recursively, relative to the including file)."""
-    seen: list[Path] = []
-    todo = [Path(model_path).resolve()]
-    while todo:
-        p = todo.pop(0)
-        if p not in seen and p.is_file():
-            seen.append(p)
-            todo += [(p.parent / i.get("file", "")).resolve() for i in ElementTree.parse(p).getroot().iter("include")]
-    return seen
-
-
 # ---------------------------------------------------------------- signals: one handler for every open recorder
 _OPEN: dict[int, Recorder] = {}
 _SAVED: dict[int, Any] = {}       # signum -> the handler before ours, while ours is in the chain
-_DEFERRED: list[tuple] = []       # (signum, frame, handler before ours) not acted on yet: see _act_deferred
+_DEFERRED: list[tuple] = []       # (signum, frame, handler before ours) not acted on yet: see _settle
 _HANDLING = [0]                   # our handlers running (their closes must not act on _DEFERRED midway)
 if hasattr(os, "register_at_fork"):  # a forked child has no recorder of its own to close, nor signals to pass on
     os.register_at_fork(after_in_child=lambda: (_OPEN.clear(), _DEFERRED.clear()))
@@ -214,28 +200,22 @@ def _on_signal(signum: int, frame) -> None:
 
 
 def _settle() -> None:
-    """Act on the deferred signals where :func:`_act_deferred` may; then, with no recorder open and nothing left
-    to act on, put the handlers before ours back (not before: a second signal in between would find them)."""
-    try:
-        _act_deferred()
-    finally:
-        if not _OPEN and not _DEFERRED and not _HANDLING[0]:
-            restore(_on_signal, _SAVED)
-
-
-def _act_deferred() -> None:
-    """Pass on, in order, the signals handlers deferred (each acts once: a SIGINT does not mask a SIGTERM), once
-    this is the main thread, no handler of ours is still closing files and no recorder call of it is open."""
-    if not _DEFERRED or _HANDLING[0] or threading.current_thread() is not threading.main_thread() or \
-            any(r._held_here() for r in list(_OPEN.values())):
-        return
-    pending, raised = _DEFERRED[:], None
-    del _DEFERRED[:]
+    """Pass on, in order, the signals our handlers deferred (each acts once: a SIGINT does not mask a SIGTERM), once
+    this is the main thread, no handler of ours is still closing files and no recorder call of it is open; then,
+    with no recorder open and nothing left, put the handlers before ours back (not before: a second signal in
+    between would find them)."""
+    pending, raised = [], None
+    if _DEFERRED and not _HANDLING[0] and threading.current_thread() is threading.main_thread() and \
+            not any(r._held_here() for r in list(_OPEN.values())):
+        pending = _DEFERRED[:]
+        del _DEFERRED[:]
     for sig in pending:
         try:
             pass_on(*sig, _SAVED)
         except BaseException as err:
             raised = raised or err
+    if not _OPEN and not _DEFERRED and not _HANDLING[0]:
+        restore(_on_signal, _SAVED)
     if raised is not None:
         raise raised
 
@@ -254,7 +234,6 @@ class Recorder:
         exclude: keys (or key prefixes) not to record.
         config: the run's resolved config (a mapping or ``DictConfig``) -> metadata ``tactrl.config``.
         params: world/sensor parameters -> attachment ``params.json``.
-        model_path: MJCF scene; it and every ``<include>`` become ``mjcf/<name>`` attachments.
         attachments: more files (paths) or ``(name, bytes, media_type)`` triples.
         metadata: more metadata records, ``name -> {str: str}``.
         handle_signals: on SIGINT/SIGTERM close the file with its summary (at once, or when a ``write`` in
@@ -274,7 +253,7 @@ class Recorder:
                  crc: bool = True, chunked: bool = True, time_key: str | Iterable[str] | None = ("time", "sim"),
                  timeline: str = "episodes", multirate: Mapping[Any, Any] | None = None,
                  exclude: Iterable[str | Iterable[str]] = (), config: Any = None,
-                 params: Mapping[str, Any] | None = None, model_path: str | Path | None = None,
+                 params: Mapping[str, Any] | None = None,
                  attachments: Iterable[str | Path | tuple[str, bytes, str]] = (),
                  metadata: Mapping[str, Mapping[str, str]] | None = None, handle_signals: bool = True,
                  fsync: bool = False, episode_gap_s: float = 1.0, live: bool = False,
@@ -309,7 +288,7 @@ class Recorder:
         self._sink = self._open_sink(chunk_size, compression, crc, chunked,
                                      (live_host, int(live_port)) if live else None)
         try:
-            self._write_provenance(config, params, model_path, attachments, metadata,
+            self._write_provenance(config, params, attachments, metadata,
                                    dict(chunk_size=chunk_size, compression=compression, crc=crc, chunked=chunked))
             self._episode_log = self._sink.channel(EPISODE_TOPIC, EPISODE_SCHEMA, {"tactrl.role": "episode"})
         except BaseException:
@@ -328,7 +307,7 @@ class Recorder:
         server = getattr(self._sink, "server", None)
         return None if server is None else f"ws://{self._live_host}:{server.port}"
 
-    def _write_provenance(self, config, params, model_path, attachments, metadata, options) -> None:
+    def _write_provenance(self, config, params, attachments, metadata, options) -> None:
         import tactrl  # a stale editable install may import a namespace package (no __version__)
 
         git = _git_revision()
@@ -350,12 +329,6 @@ class Recorder:
         if params is not None:
             self._sink.attach("params.json", "application/json",
                               json.dumps(params, indent=2, sort_keys=True, default=str).encode())
-        files = [] if model_path is None else _mjcf_files(model_path)
-        if model_path is not None and not files:
-            raise RecordingError(f"model_path {model_path} is not a file", path=self.path)
-        for f in files:
-            name = f.relative_to(files[0].parent).as_posix() if f.is_relative_to(files[0].parent) else f.name
-            self._sink.attach(f"mjcf/{name}", "application/xml", f.read_bytes())
         for item in attachments:
             p = None if isinstance(item, tuple) else Path(item)
             name, data, media = item if p is None else (p.name, p.read_bytes(), _MEDIA.get(p.suffix, _BINARY))
@@ -364,7 +337,7 @@ class Recorder:
     @contextmanager
     def _locked(self):
         """Hold the recorder for one call; on the way out, a close a signal asked for meanwhile is done, and the
-        signals deferred because their handler interrupted this call act (:func:`_act_deferred`)."""
+        signals deferred because their handler interrupted this call act (:func:`_settle`)."""
         if self._held_here():  # e.g. a signal handler of the caller's calling write
             raise RecordingError("Recorder used re-entrantly (from a signal handler?) while writing or closing",
                                  path=self.path)
@@ -407,8 +380,7 @@ class Recorder:
         meta = {"tactrl.key": json.dumps(list(key)), "tactrl.role": role,
                 "tactrl.dtype": str(t.dtype).removeprefix("torch."), "tactrl.shape": json.dumps(list(shape))}
         logger = self._sink.channel(topic, schema, meta | extra)
-        ch = _Channel(key, topic, t.dtype, shape, axis, step_bytes, parts,
-                      sum(len(p[0]) for p in parts) + step_bytes, logger)
+        ch = _Channel(key, topic, t.dtype, shape, axis, step_bytes, parts, logger)
         self._channels[(role, key)] = ch
         return ch
 
@@ -542,26 +514,28 @@ class Recorder:
                 for c, ra, na in groups["state"]]
         plan += [(c, ra[row, a:b], 0) for c, ra, _ in groups["root"]]
         plan += [(c, na[row, a:b], 1) for c, _, na in groups["next"]]
-        plan = [(c, memoryview(np.ascontiguousarray(v)).cast("B"), j0, len(v)) for c, v, j0 in plan]
         s0, base = stream.step + 1 - cont, stream.base_ns
         pres = [TensorView(episode=stream.episode, step=s0 + j).SerializeToString() for j in range(len(t_ns))]
-        logs = [(c.log, c.parts, mv, j0, j0 + n, c.step_bytes) for c, mv, j0, n in plan]
+        logs = []  # per message of a step: its channel's log, [n, head + data] bytes, their width, time offset, span
+        for c, v, j0 in plan:
+            for head, off, lo, hi in c.parts:
+                rows = np.empty((len(v), len(head) + hi - lo), np.uint8)
+                rows[:, :len(head)], rows[:, len(head):] = np.frombuffer(head, np.uint8), v[:, lo:hi]
+                logs.append((c.log, memoryview(rows).cast("B"), rows.shape[1], off, j0, j0 + len(v)))
         for j, pre in enumerate(pres):  # the hot loop: one foxglove log call per message, nothing else per message
             t_log = base + int(t_ns[j])
-            for log, parts, mv, j0, j1, nb in logs:
+            for log, mv, w, off, j0, j1 in logs:
                 if j0 <= j < j1:
-                    o = (j - j0) * nb
-                    for head, off, lo, hi in parts:
-                        log(pre + head + mv[o + lo:o + hi], t_log + off)
-        self.stats.messages += sum(n * len(c.parts) for c, _, _, n in plan)
-        self.stats.payload_bytes += sum(sum(map(len, pres[j0:j0 + n])) * len(c.parts) + n * c.part_bytes
-                                        for c, _, j0, n in plan)
+                    o = (j - j0) * w
+                    log(pre + mv[o:o + w], t_log + off)
+        self.stats.messages += sum(j1 - j0 for *_, j0, j1 in logs)
+        self.stats.payload_bytes += sum(sum(map(len, pres[j0:j1])) + (j1 - j0) * w for _, _, w, _, j0, j1 in logs)
         last_off = max((p[1] for c, *_ in plan for p in c.parts[-1:]), default=0)
         last = base + int(t_ns.max()) + last_off
         stream.step, stream.last_ns = s0 + len(t_ns) - 1, base + int(t_ns[-1])
         self._timeline_ns = max(self._timeline_ns, last, stream.last_ns)
         if stream.mode == "transitions":
-            stream.carry = {c.key: mv[len(mv) - c.step_bytes:].tobytes() for c, mv, _, _ in plan[:len(groups["state"])]}
+            stream.carry = {c.key: v[-1].tobytes() for c, v, _ in plan[:len(groups["state"])]}
 
     def _marker(self, log_ns: int, event) -> None:
         data = event.SerializeToString()

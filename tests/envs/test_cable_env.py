@@ -13,6 +13,7 @@ from torchrl.envs import SerialEnv
 from torchrl.envs.utils import check_env_specs
 
 from tactrl.envs import CableEnv, CableWorldParams
+from tactrl.envs._mujoco import mjcf_attachments
 from tactrl.policies import RandomSectorPolicy
 
 
@@ -264,3 +265,18 @@ def test_reset_seed_replays_one_episode_and_first_episode_skips_ahead():
     resumed = CableEnv(world=CableWorldParams(episode_steps=20), seed=4, first_episode=2)
     again = resumed.rollout(20, RandomSectorPolicy(seed=1), break_when_any_done=False)
     assert torch.equal(again["next", "observation"], eps[2]["next", "observation"])
+
+
+def test_mjcf_attachments_carry_the_scene_and_every_file_it_includes(tmp_path):
+    scene = tmp_path / "m" / "scene.xml"
+    (scene.parent / "parts").mkdir(parents=True)
+    scene.write_text('<mujoco><include file="parts/arm.xml"/></mujoco>')
+    (scene.parent / "parts" / "arm.xml").write_text('<mujoco><include file="hand.xml"/></mujoco>')
+    (scene.parent / "parts" / "hand.xml").write_text("<mujoco/>")
+    got = {name: data for name, data, media in mjcf_attachments(scene) if media == "application/xml"}
+    assert got == {"mjcf/scene.xml": scene.read_bytes(), "mjcf/parts/arm.xml": (scene.parent / "parts/arm.xml").read_bytes(),
+                   "mjcf/parts/hand.xml": b"<mujoco/>"}
+    with pytest.raises(FileNotFoundError, match="absent.xml"):
+        mjcf_attachments(tmp_path / "absent.xml")
+    names = [name for name, _, _ in CableEnv(seed=0).mjcf_attachments()]
+    assert names == ["mjcf/scene.xml", "mjcf/cable.xml"]  # the packaged scene includes the cable model

@@ -157,18 +157,16 @@ def test_standard_protobuf_decodes_every_message_to_the_same_values(tmp_path):
 
 
 def test_metadata_and_attachments_explain_the_recording(tmp_path):
-    model = tmp_path / "m" / "scene.xml"
-    model.parent.mkdir()
-    model.write_text('<mujoco><include file="part.xml"/></mujoco>')
-    (model.parent / "part.xml").write_text("<mujoco/>")
+    (tmp_path / "notes.txt").write_text("cable 0.3 m")
     cfg = {"seed": 3, "env": {"world": {"episode_steps": 7}}}
-    with Recorder(tmp_path / "r.mcap", config=cfg, params={"gelsight": {"rows": 10}}, model_path=model) as rec:
+    with Recorder(tmp_path / "r.mcap", config=cfg, params={"gelsight": {"rows": 10}},
+                  attachments=[("mjcf/part.xml", b"<mujoco/>", "application/xml"), tmp_path / "notes.txt"]) as rec:
         rec.write(make_episodes(1, 3))
     meta = read_meta(tmp_path / "r.mcap")
     assert meta.config == cfg and meta.complete
     assert meta.info["tactrl_version"] and len(meta.info["git_revision"]) in (40, 7) or meta.info["git_revision"] == "unknown"
-    assert set(meta.attachments) == {"params.json", "mjcf/scene.xml", "mjcf/part.xml"}
-    assert meta.attachments["mjcf/part.xml"] == b"<mujoco/>"
+    assert set(meta.attachments) == {"params.json", "mjcf/part.xml", "notes.txt"}
+    assert meta.attachments["mjcf/part.xml"] == b"<mujoco/>" and meta.attachments["notes.txt"] == b"cable 0.3 m"
     assert meta.episodes[0]["steps"] == "3" and meta.episodes[0]["reason"] == "done"
 
 
