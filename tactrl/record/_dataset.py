@@ -52,16 +52,15 @@ class McapDataset(BaseDatasetExperienceReplay):
 
     def __init__(self, paths: str | Path | Iterable[str | Path], batch_size: int | None = None, *,
                  slice_len: int | None = None, root: str | Path | None = None,
-                 topics: Iterable[str | Iterable[str]] | None = None, start_s: float | None = None, end_s: float | None = None, strict: bool = False, min_length: int = 1,
+                 topics: Iterable[str | Iterable[str]] | None = None, start_s: float | None = None,
+                 end_s: float | None = None, strict: bool = False, min_length: int = 1,
                  rebuild: bool = False, sampler: Sampler | None = None, transform: Callable | None = None,
                  prefetch: int | None = None, pin_memory: bool = False) -> None:
         self.files = recording_files(paths)
         self.filters = {"topics": None if topics is None else sorted({as_topic(t) for t in topics}),
                         "start_s": start_s, "end_s": end_s, "strict": strict, "min_length": int(min_length)}
-        h = hashlib.sha1(json.dumps(self.filters, sort_keys=True).encode())
-        for f in self.files:
-            h.update(f"{f.resolve()}|{f.stat().st_size}|{f.stat().st_mtime_ns}\n".encode())
-        self.fingerprint = h.hexdigest()[:16]
+        stamps = "".join(f"{f.resolve()}|{f.stat().st_size}|{f.stat().st_mtime_ns}\n" for f in self.files)
+        self.fingerprint = hashlib.sha1((json.dumps(self.filters, sort_keys=True) + stamps).encode()).hexdigest()[:16]
         cache = Path(os.environ.get("TACTRL_CACHE") or Path.home() / ".cache" / "tactrl") / "mcap"
         self.root = Path(root) if root is not None else cache / self.fingerprint
         if rebuild or not self._is_downloaded():
@@ -165,7 +164,6 @@ class McapDataset(BaseDatasetExperienceReplay):
         (root / self.meta_path.name).write_text(json.dumps(  # last: a folder with it holds a whole dataset
             {"fingerprint": self.fingerprint, "files": [str(f) for f in self.files], "filters": self.filters,
              "episodes": episodes}, indent=1))
-        del data
 
     def __repr__(self) -> str:
         return (f"McapDataset({len(self.files)} file(s), {len(self.episodes)} episodes, {len(self)} transitions, "

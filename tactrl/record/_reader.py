@@ -106,8 +106,9 @@ class ChannelInfo:
 
 @dataclass
 class ScanReport:
-    """What a read found: whether the file was finished, where reading stopped, what was lost, and the data
-    section's schemas, channels, metadata and attachments (``log_times`` per channel: ask with ``{}``)."""
+    """What a read found: whether the file was finished, where reading stopped, what was lost, the data
+    section's schemas, metadata and attachments, and the channels (``iter_episodes`` adds those of a summary
+    whose CRC checks out; ``log_times`` per channel: ask with ``{}``)."""
 
     path: Path
     size: int = 0
@@ -161,32 +162,30 @@ def check_summary(path: Path) -> tuple[Any, str | None]:
             if start == 0:
                 return None, None
             f.seek(start)
-            if crc and (got := zlib.crc32(f.read(size - 12 - start))) != crc:
-                return None, f"summary section CRC mismatch (footer says {crc:#010x}, bytes {start}..{size} give {got:#010x})"
-            f.seek(0)
-            return make_reader(f).get_summary(), None
+            if not crc or (got := zlib.crc32(f.read(size - 12 - start))) == crc:
+                f.seek(0)
+                return make_reader(f).get_summary(), None
     except (*_READ_ERRORS, OSError) as err:
         return None, f"unreadable summary section ({err})"
+    return None, f"summary section CRC mismatch (footer says {crc:#010x}, bytes {start}..{size} give {got:#010x})"
 
 
-def scan(path: str | Path, report: ScanReport | None = None, *, validate_crcs: bool = True,
+def scan(path: str | Path, report: ScanReport, *, validate_crcs: bool = True,
          start_ns: int | None = None, end_ns: int | None = None, strict: bool = False,
          decode_chunks: bool = True) -> Iterator[tuple[Message, int]]:
     """``(message, offset)`` in file order (``offset``: of its record, or of the chunk holding it); the data
     section's schemas, channels, metadata and attachments go to ``report``. A cut ends the scan and a bad
     chunk is skipped, both noted in ``report``; ``strict`` raises."""
     path = Path(path)
-    report = report if report is not None else ScanReport(path)
     with open(path, "rb") as f:
         report.size = os.fstat(f.fileno()).st_size
         head = f.read(len(_MAGIC))
         if head != _MAGIC:
-            if len(head) < len(_MAGIC) and _MAGIC.startswith(head):
+            if _MAGIC.startswith(head):  # the file ends inside the magic
                 raise TruncatedRecordingError(f"file ends after {len(head)} bytes, before the MCAP header",
                                               path=path, offset=len(head))
             raise RecordingError("not an MCAP file (bad magic)", path=path, offset=0)
-        f.seek(0)
-        records = StreamReader(f, emit_chunks=True, validate_crcs=False, record_size_limit=1 << 30).records
+        records = StreamReader(f, skip_magic=True, emit_chunks=True, record_size_limit=1 << 30).records
         pos, in_summary = len(_MAGIC), False
         report.end_offset = pos  # the magic is whole
         while True:
@@ -226,10 +225,9 @@ def scan(path: str | Path, report: ScanReport | None = None, *, validate_crcs: b
                     report.messages += 1
                     yield r, start
                 elif isinstance(r, Schema) and not in_summary:
-                    report.schemas.setdefault(r.id, r)
-                    for cid, info in report.channels.items():  # a channel read before its schema (against the spec)
-                        if info.schema is None and info.channel.schema_id == r.id:
-                            report.channels[cid] = ChannelInfo(info.channel, r)
+                    report.schemas.setdefault(r.id, r)  # and a channel read before its schema (against the spec):
+                    report.channels |= {cid: ChannelInfo(c.channel, r) for cid, c in report.channels.items()
+                                        if c.schema is None and c.channel.schema_id == r.id}
                 elif isinstance(r, Channel) and not in_summary and r.id not in report.channels:
                     report.channels[r.id] = ChannelInfo(r, report.schemas.get(r.schema_id))
                 elif isinstance(r, (Metadata, Attachment)):
@@ -259,21 +257,27 @@ class _Assembler:
     """Messages -> episodes: every instant of every channel an episode writes, or the intact pieces.
     ``open[episode]``: ``[begin, end, {channel: {step * samples + sample: data}}, duplicates]``."""
 
-    def __init__(self, path: Path, report: ScanReport, summary, want: set[str] | None, window,
-                 count_only: bool, strict: bool) -> None:
+    def __init__(self, path: Path, report: ScanReport, want: set[str] | None, window, count_only: bool,
+                 strict: bool) -> None:
         self.path, self.report, self.want, self.window = path, report, want, window
         self.count_only, self.strict, self.time_filtered = count_only, strict, window != (None, None)
-        # a summary that passed its CRC gives every channel up front (a damaged chunk may hold its definition)
-        self.channels = {c.id: ChannelInfo(c, summary.schemas.get(c.schema_id))
-                         for c in (summary.channels.values() if summary else ())}
+        self.info = report.channels.get
         self.open: dict[int, list] = {}
         self.warned, self.orphans = set(), 0  # unknown channels warned of; messages of no known channel
 
-    def info(self, cid: int | None) -> ChannelInfo | None:
-        return self.channels.get(cid) or self.report.channels.get(cid)
-
     def wanted(self, ch: ChannelInfo) -> bool:
         return self.want is None or ch.topic in self.want
+
+    def check_topics(self) -> None:
+        """A requested topic the recording lacks, or one that is not a tactrl tensor channel, raises."""
+        channels, want = self.report.channels.values(), self.want or set()
+        if bad := [c for c in channels if c.topic in want and not c.known]:
+            raise UnknownSchemaError(f"requested topic is not a tactrl tensor channel: {bad[0].why_unknown}",
+                                     path=self.path, channel=bad[0].topic)
+        if missing := sorted(want - {c.topic for c in channels}):
+            have = sorted(c.topic for c in channels if c.known and c.role != "episode")
+            raise MissingChannelError(f"no channel {missing} in the recording (it has {have})", path=self.path,
+                                      channel=missing[0])
 
     def message(self, msg: Message, offset: int) -> list[EpisodeData]:
         ch = self.info(msg.channel_id)
@@ -325,7 +329,7 @@ class _Assembler:
         mode = (begin.mode if begin else "") or (end.mode if end else "") or meta.get("mode") or \
             ("transitions" if {c.role for c in chans.values()} & {"root", "next"} else "instants")
         if begin is not None:
-            by_topic = {c.topic: c.id for c in (*self.channels.values(), *self.report.channels.values())}
+            by_topic = {c.topic: c.id for c in self.report.channels.values()}
             ids = [by_topic.get(t) for t in begin.topics] if begin.topics else list(begin.channels)
             chans = {c: ch for c in ids if (ch := self.info(c)) is not None and ch.known and self.wanted(ch)}
         want_steps = end.steps if end is not None else (int(meta["steps"]) if "steps" in meta else None)
@@ -344,10 +348,9 @@ class _Assembler:
         for c, ch in chans.items():  # step k needs instant k of root and state channels, k + 1 of state and next
             for lo in [0] if mode == "instants" else {"root": [0], "state": [0, 1], "next": [1]}[ch.role]:
                 ok &= np.concatenate([full[c], np.zeros(max(lo + n - len(full[c]), 0), bool)])[lo:lo + n]
-        edges = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]])))
-        runs = list(zip(edges[::2].tolist(), edges[1::2].tolist()))
-        kept = sum(b - a for a, b in runs)
-        complete = end is not None and kept == n and len(runs) <= 1
+        runs = np.flatnonzero(np.diff(np.concatenate([[0], ok.astype(np.int8), [0]]))).reshape(-1, 2).tolist()
+        kept = int(ok.sum())
+        complete = end is not None and kept == n
         if not self.time_filtered and not complete:
             unit = "transitions" if mode == "transitions" else "steps"
             self.report.dropped.append((episode, kept, n if end is not None else max(seen, kept)))
@@ -408,35 +411,22 @@ def iter_episodes(paths: str | Path | Iterable[str | Path], *, topics: Iterable[
         summary, rep.summary_error = check_summary(path)
         if rep.summary_error and strict:
             raise RecordingError(rep.summary_error, path=path)
-        asm = _Assembler(path, rep, summary, want, window, count_only, strict)
+        asm = _Assembler(path, rep, want, window, count_only, strict)
+        # a summary that passed its CRC gives every channel up front (a damaged chunk may hold its definition)
         if summary is not None:
-            _check_topics(path, asm, want)
+            rep.channels |= {c.id: ChannelInfo(c, summary.schemas.get(c.schema_id)) for c in summary.channels.values()}
+            asm.check_topics()
         for msg, offset in scan(path, rep, validate_crcs=validate_crcs, start_ns=window[0], end_ns=window[1],
                                 strict=strict):
             if rep.log_times is not None:
                 rep.log_times.setdefault(msg.channel_id, array("q")).append(msg.log_time)
                 rep.message_bytes += len(msg.data) + 31  # opcode, length and 22 bytes of fixed fields
             yield from asm.message(msg, offset)
-        for line in rep.loss_messages():
+        orphans = f"{path}: {asm.orphans} messages skipped: their channel definition was in a lost chunk"
+        for line in rep.loss_messages() + [orphans] * (asm.orphans > 0):
             warnings.warn(RecordingLossWarning(line), stacklevel=2)
-        if asm.orphans:
-            warnings.warn(RecordingLossWarning(f"{path}: {asm.orphans} messages skipped: their channel definition "
-                                               "was in a lost chunk"), stacklevel=2)
-        _check_topics(path, asm, want)
+        asm.check_topics()
         yield from (e for ep in sorted(asm.open) for e in asm.finalize(ep))
-
-
-def _check_topics(path: Path, asm: _Assembler, want: set[str] | None) -> None:
-    """A requested topic the recording lacks, or one that is not a tactrl tensor channel, raises."""
-    channels = [asm.info(c) for c in {*asm.channels, *asm.report.channels}]
-    for c in channels if want is not None else ():
-        if c.topic in want and not c.known:
-            raise UnknownSchemaError(f"requested topic is not a tactrl tensor channel: {c.why_unknown}",
-                                     path=path, channel=c.topic)
-    if missing := sorted((want or set()) - {c.topic for c in channels}):
-        have = sorted(c.topic for c in channels if c.known and c.role != "episode")
-        raise MissingChannelError(f"no channel {missing} in the recording (it has {have})", path=path,
-                                  channel=missing[0])
 
 
 @dataclass
@@ -455,12 +445,12 @@ class RecordingMeta:
 
 def read_meta(path: str | Path) -> RecordingMeta:
     """Metadata and attachments of a recording (mcap's index where the file is finished; else a scan)."""
-    path, report = Path(path), ScanReport(Path(path))
-    if check_summary(path)[0] is not None:
+    path = Path(path)
+    report = ScanReport(path, complete=check_summary(path)[0] is not None)
+    if report.complete:
         with open(path, "rb") as f:
             reader = make_reader(f)
             report.metadata, report.attachments = [*reader.iter_metadata()], [*reader.iter_attachments()]
-            report.complete = True
     else:
         for _ in scan(path, report, decode_chunks=False):
             pass

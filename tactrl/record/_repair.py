@@ -9,6 +9,7 @@ from __future__ import annotations
 import json
 import math
 import warnings
+from contextlib import suppress
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -73,11 +74,9 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
                 if msg.channel_id not in ids:
                     continue
                 if ch.metadata.get("tactrl.role") == "episode":
-                    try:
+                    with suppress(DecodeError):
                         ev = Episode.FromString(msg.data)
                         events.get(ev.event, set()).add(ev.episode)
-                    except DecodeError:
-                        pass
                 w.add_message(ids[msg.channel_id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
                 n_msgs += 1
             for m in report.metadata:
