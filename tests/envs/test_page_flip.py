@@ -305,3 +305,10 @@ def test_fingertip_contacts_equal_an_explicit_projection_on_the_sensor_axes():
             np.testing.assert_allclose([got.normal_n[k], *got.tangential_n[k]], [max(fn, 0.0), *tang], atol=1e-9)
             checked += 1
     assert checked > 100
+
+
+def test_a_model_path_scene_records_with_every_file_it_includes():
+    scene = default_page_scene("small")
+    env = PageFlipEnv(world=PageWorldParams(page="small", model_path=str(scene)), seed=0)
+    got = {name: data for name, data, _ in env.mjcf_attachments()}
+    assert got == {"mjcf/scene.xml": scene.read_bytes(), "mjcf/page_flip.xml": (scene.parent / "page_flip.xml").read_bytes()}
