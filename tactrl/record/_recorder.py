@@ -127,9 +127,12 @@ class _Sink:
             except RuntimeError as err:
                 raise RecordingError(f"live view: cannot serve on {live[0]}:{live[1]} (port {live[1]}): {err}; "
                                      "choose another recorder.live_port", path=path) from None
+        # zstd level 1 on this thread: on the cable data 1.3x the payload rate of the SDK's default (its level,
+        # one compression thread per core: 64 KiB chunks cost more to hand over than to compress), same file size
         opts = MCAPWriteOptions(compression=_COMPRESSION[compression], chunk_size=chunk_size, use_chunks=chunked,
                                 profile="", calculate_chunk_crcs=crc, calculate_data_section_crc=crc,
-                                calculate_summary_section_crc=crc, calculate_attachment_crcs=crc)
+                                calculate_summary_section_crc=crc, calculate_attachment_crcs=crc,
+                                compression_level=int(compression == "zstd"), compression_threads=0)
         self.writer = foxglove.open_mcap(path, allow_overwrite=True, context=self.context, writer_options=opts)
         self.metadata, self.flush = self.writer.write_metadata, self.writer.flush  # flush: close the chunk, to the OS
 

@@ -117,7 +117,8 @@ def time_recorder(cls, td: TensorDict, path: Path, multirate: dict | None) -> tu
 
 
 def time_bare_writers(src: Path, dst: Path) -> tuple[np.ndarray, np.ndarray, int]:
-    """(wall, CPU) seconds for mcap's Writer and for foxglove-sdk to write ``src``'s messages (same chunking, zstd)."""
+    """(wall, CPU) seconds for mcap's Writer and for foxglove-sdk to write ``src``'s messages (same chunking, zstd;
+    mcap's Writer has no level option: zstandard's default, 3)."""
     import foxglove
     from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 
@@ -139,8 +140,8 @@ def time_bare_writers(src: Path, dst: Path) -> tuple[np.ndarray, np.ndarray, int
     dst.unlink()
     t0 = clock()
     ctx = foxglove.Context()
-    writer = foxglove.open_mcap(dst, context=ctx, writer_options=MCAPWriteOptions(
-        chunk_size=64 * 1024, compression=MCAPCompression.Zstd))
+    writer = foxglove.open_mcap(dst, context=ctx, writer_options=MCAPWriteOptions(  # the Recorder's zstd options
+        chunk_size=64 * 1024, compression=MCAPCompression.Zstd, compression_level=1, compression_threads=0))
     logs = {c.id: foxglove.Channel(c.topic, schema=foxglove.Schema(
         name=summary.schemas[c.schema_id].name, encoding="protobuf", data=summary.schemas[c.schema_id].data),
         message_encoding="protobuf", context=ctx, metadata=c.metadata).base.log for c in summary.channels.values()}
