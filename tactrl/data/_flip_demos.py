@@ -249,4 +249,4 @@ def _page_recorder(cfg: DictConfig, run: RunDir, env, page: str, env_seed: int):
     config = OmegaConf.to_container(cfg, resolve=True)
     config["env"].update(page=page, seed=env_seed)
     return open_configured_recorder(rc, run.recordings, file=f"{stem.stem}_{page}{stem.suffix or '.mcap'}",
-                                    config=config, params=env.params_dict(), attachments=env.mjcf_attachments())
+                                    config=config, params=env.params_dict(), env=env)

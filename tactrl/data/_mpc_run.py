@@ -265,7 +265,6 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     model, gp = load_planning_models(c["checkpoint"], c.get("latent_gp_run"))
     probe = instantiate(cfg.env, _convert_="object")
     world, workspace, params_dict = probe.world, probe.workspace, probe.params_dict()
-    mjcf = getattr(probe, "mjcf_attachments", list)()
     probe.close()
     check_run_mpc(c, model, gp, world, base)
     need = loop.episode_steps_needed(base.horizon)
@@ -289,7 +288,7 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     from ._run import open_configured_recorder
 
     recorder = open_configured_recorder(cfg.recorder, run.recordings, config=c, params=params_dict,
-                                        attachments=mjcf)
+                                        env=probe)
     applied_key = _applied_action_key(model)
     total = len(modes) * loop.episodes
     bar = tqdm(total=total, initial=sum(len(v) for v in results.values()), desc="run_mpc", unit="episode",

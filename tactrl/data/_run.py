@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import logging
-from collections.abc import Iterable
 from contextlib import ExitStack
 from functools import partial
 from pathlib import Path
@@ -69,8 +68,7 @@ def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     with ExitStack() as stack:
         # the buffer's own "index" key is not collected data: the re-recorded episodes leave it out
         earlier = buffer[: done.pairs].exclude("index").reshape(done.episodes, episode_steps) if done.episodes else None
-        hooks = [] if finished else open_recorder_hooks(cfg, run, params, stack,
-                                                        attachments=getattr(probe, "mjcf_attachments", list)(), earlier=earlier)
+        hooks = [] if finished else open_recorder_hooks(cfg, run, params, stack, env=probe, earlier=earlier)
         collect = (partial(collect_episodes_ray, cfg.env, workers=n_envs, ray_cfg=c.ray) if backend == "ray"
                    else partial(collect_episodes, make_env))
         stats = collect(policy, episodes=int(c.rollouts), episode_steps=episode_steps,
@@ -160,15 +158,19 @@ def _open_buffer(run: RunDir, cfg: DictConfig, episode_steps: int, step_s: float
 
 
 def open_configured_recorder(recorder_cfg: DictConfig | None, folder: Path, file: str | None = None,
-                             **provenance: Any):
+                             env: Any = None, **provenance: Any):
     """The recorder a recipe's ``recorder`` config asks for: ``off`` (or absent) None, ``mcap`` a
-    :class:`tactrl.record.Recorder` in ``folder`` (``file`` overrides the configured file name)."""
+    :class:`tactrl.record.Recorder` in ``folder`` (``file`` overrides the configured file name) with ``env``'s
+    MJCF among its attachments (read only when recording)."""
     kind = "off" if recorder_cfg is None else recorder_cfg.kind
     if kind == "off":
         return None
     if kind != "mcap":
         raise ValueError(f"recorder.kind must be 'off' or 'mcap', got {kind!r}")
     from ..record import Recorder
+
+    if env is not None:
+        provenance["attachments"] = [*provenance.get("attachments", ()), *getattr(env, "mjcf_attachments", list)()]
 
     o = OmegaConf.to_container(recorder_cfg, resolve=True)
     name = Path(str(file if file is not None else o.get("file", "recording.mcap")))
@@ -184,10 +186,9 @@ def open_configured_recorder(recorder_cfg: DictConfig | None, folder: Path, file
 
 
 def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], stack: ExitStack,
-                        attachments: Iterable[tuple[str, bytes, str]] = (), earlier: Any | None = None) -> list:
+                        env: Any = None, earlier: Any | None = None) -> list:
     """Batch hooks for ``cfg.recorder``: ``off`` none; ``mcap`` a :class:`tactrl.record.Recorder` writing each
-    batch to ``recordings/`` with the resolved config, params and ``attachments`` (the env's MJCF; closed with
-    ``stack``).
+    batch to ``recordings/`` with the resolved config, params and ``env``'s MJCF (closed with ``stack``).
 
     ``earlier``: on resume, the episodes already in the buffer ``[E, T]``. The interrupted recordings
     (which may hold a cut-off or a not-yet-checkpointed episode that the resumed run collects again) are
@@ -206,7 +207,7 @@ def open_recorder_hooks(cfg: DictConfig, run: RunDir, params: dict[str, Any], st
             log.warning("resume: kept the interrupted recording %s aside as %s", old.name, aside.name)
     recorder = stack.enter_context(open_configured_recorder(
         cfg.recorder, run.recordings, config=OmegaConf.to_container(cfg, resolve=True), params=params,
-        attachments=attachments))
+        env=env))
     if earlier is not None:
         for episode in earlier:  # [T] each, in collection order
             recorder.write(episode.unsqueeze(0))

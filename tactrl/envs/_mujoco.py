@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from pathlib import Path
@@ -9,6 +10,8 @@ from xml.etree import ElementTree
 
 import mujoco
 import numpy as np
+
+log = logging.getLogger(__name__)
 
 # Warnings that mean the integration went wrong (MuJoCo's mjtWarning).
 _FATAL_WARNINGS = {
@@ -23,18 +26,27 @@ _FATAL_WARNINGS = {
 
 
 def mjcf_attachments(model_path: str | Path) -> list[tuple[str, bytes, str]]:
-    """``model_path`` and every file it ``<include>``s (recursively, relative to the including file) as
-    ``(mjcf/<name>, bytes, media type)`` triples for a recording's attachments, names relative to its folder."""
-    seen: list[Path] = []
-    todo = [Path(model_path).resolve()]
-    if not todo[0].is_file():
+    """``model_path`` and every file it ``<include>``s, recursively, as ``(mjcf/<name>, bytes, media type)``
+    triples for a recording's attachments (names relative to the scene's folder). As in MuJoCo, an include's
+    path is relative to the main file's folder; a file that is missing or not parseable XML here (MuJoCo's
+    parser is more lenient) is skipped or attached without following its includes, with a warning."""
+    main = Path(model_path).resolve()
+    if not main.is_file():
         raise FileNotFoundError(f"MJCF model not found: {model_path}")
+    seen, todo = [], [main]
     while todo:
         p = todo.pop(0)
-        if p not in seen and p.is_file():
-            seen.append(p)
-            todo += [(p.parent / i.get("file", "")).resolve() for i in ElementTree.parse(p).getroot().iter("include")]
-    return [(f"mjcf/{f.relative_to(seen[0].parent).as_posix() if f.is_relative_to(seen[0].parent) else f.name}",
+        if p in seen:
+            continue
+        if not p.is_file():
+            log.warning("MJCF include %s (of %s) not found: not attached", p, main)
+            continue
+        seen.append(p)
+        try:
+            todo += [(main.parent / i.get("file", "")).resolve() for i in ElementTree.parse(p).getroot().iter("include")]
+        except ElementTree.ParseError as err:
+            log.warning("%s: attached without following its includes (not parseable here: %s)", p, err)
+    return [(f"mjcf/{f.relative_to(main.parent).as_posix() if f.is_relative_to(main.parent) else f.name}",
              f.read_bytes(), "application/xml") for f in seen]
 
 

@@ -165,4 +165,4 @@ def open_recorder(cfg: DictConfig, run, env, page: str, sensor_seed: int, defaul
     config = OmegaConf.to_container(cfg, resolve=True)
     config["env"].update(page=page, seed=int(sensor_seed))
     return open_configured_recorder(rc, run.recordings, file=f"{stem.stem}_{page}{stem.suffix or '.mcap'}",
-                                    config=config, params=env.params_dict(), attachments=env.mjcf_attachments())
+                                    config=config, params=env.params_dict(), env=env)

@@ -368,9 +368,10 @@ class Recorder:
         topic = ("/next/" if role == "next" else "/") + "/".join(key)
         axis, offsets, extra = None, (0,), {}
         if mr is not None:
-            if not -len(shape) <= mr.axis < len(shape):
+            if not -len(shape) <= mr.axis < len(shape) or not shape[mr.axis]:  # no samples: no message to carry it
                 raise ShapeMismatchError(f"multirate key {'/'.join(key)}: axis {mr.axis} is past the key's rank "
-                                         f"{len(shape)} (per-step shape {list(shape)})", path=self.path, channel=topic)
+                                         f"{len(shape)} or holds no samples (per-step shape {list(shape)})",
+                                         path=self.path, channel=topic)
             axis = mr.axis % len(shape)
             first = 0 if mr.align == "start" else 1 - shape[axis]
             offsets = tuple(int(round((first + j) / mr.rate_hz * 1e9)) for j in range(shape[axis]))

@@ -149,3 +149,19 @@ def test_when_the_cable_env_has_no_ground_truth_expect_the_marker_field_plots_st
     run2 = RunDir(tmp_path / "run2")
     _cable_plots(run2, TensorDict({"next": nxt}, [n]), grid, episode_steps=n, step_s=0.2, n_fields=3)
     assert (run2.plots / "marker_fields.png").exists() and (run2.plots / "coverage.png").exists()
+
+
+def test_when_recording_is_off_expect_the_envs_mjcf_never_read(tmp_path):
+    from omegaconf import OmegaConf
+
+    from tactrl.data._run import open_configured_recorder
+
+    class Env:  # a scene MuJoCo loads but this machine cannot read back: recording off must not care
+        def mjcf_attachments(self):
+            raise AssertionError("mjcf read with recording off")
+
+    assert open_configured_recorder(None, tmp_path, env=Env()) is None
+    assert open_configured_recorder(OmegaConf.create({"kind": "off"}), tmp_path, env=Env()) is None
+    with pytest.raises(AssertionError, match="recording off"):  # on: read, into the recording's attachments
+        open_configured_recorder(OmegaConf.create({"kind": "mcap"}), tmp_path, env=Env())
+    assert not list(tmp_path.iterdir())

@@ -5,6 +5,7 @@ from __future__ import annotations
 import logging
 import math
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -267,15 +268,21 @@ def test_reset_seed_replays_one_episode_and_first_episode_skips_ahead():
     assert torch.equal(again["next", "observation"], eps[2]["next", "observation"])
 
 
-def test_mjcf_attachments_carry_the_scene_and_every_file_it_includes(tmp_path):
+def test_mjcf_attachments_carry_every_file_mujoco_loads_for_the_scene(tmp_path, caplog):
     scene = tmp_path / "m" / "scene.xml"
     (scene.parent / "parts").mkdir(parents=True)
-    scene.write_text('<mujoco><include file="parts/arm.xml"/></mujoco>')
-    (scene.parent / "parts" / "arm.xml").write_text('<mujoco><include file="hand.xml"/></mujoco>')
-    (scene.parent / "parts" / "hand.xml").write_text("<mujoco/>")
-    got = {name: data for name, data, media in mjcf_attachments(scene) if media == "application/xml"}
-    assert got == {"mjcf/scene.xml": scene.read_bytes(), "mjcf/parts/arm.xml": (scene.parent / "parts/arm.xml").read_bytes(),
-                   "mjcf/parts/hand.xml": b"<mujoco/>"}
+    body = '<mujoco><worldbody><body name="{}"><geom size="0.1"/></body></worldbody>{}</mujoco>'.format
+    scene.write_text(body("base", '<include file="parts/arm.xml"/>'))
+    # as in MuJoCo, a nested include's path is relative to the main file's folder, not to the including file
+    (scene.parent / "parts" / "arm.xml").write_text(body("arm", '<include file="parts/hand.xml"/>'))
+    (scene.parent / "parts" / "hand.xml").write_text('  <?xml version="1.0"?>\n' + body("hand", ""))
+    model = mujoco.MjModel.from_xml_path(str(scene))  # the reference: what MuJoCo itself loads
+    assert {model.body(i).name for i in range(model.nbody)} == {"world", "base", "arm", "hand"}
+    with caplog.at_level(logging.WARNING):
+        got = {name: data for name, data, media in mjcf_attachments(scene) if media == "application/xml"}
+    assert got == {f"mjcf/{f.relative_to(scene.parent).as_posix()}": f.read_bytes()
+                   for f in (scene, scene.parent / "parts" / "arm.xml", scene.parent / "parts" / "hand.xml")}
+    assert "hand.xml: attached without following its includes" in caplog.text  # a declaration after blanks
     with pytest.raises(FileNotFoundError, match="absent.xml"):
         mjcf_attachments(tmp_path / "absent.xml")
     names = [name for name, _, _ in CableEnv(seed=0).mjcf_attachments()]

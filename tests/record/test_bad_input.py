@@ -310,3 +310,15 @@ def test_a_file_of_the_magic_alone_loses_no_byte_of_it(recording, tmp_path):
     list(scan(cut, report := ScanReport(cut)))
     assert (report.end_offset, report.lost_bytes, report.messages) == (8, 0, 0)
     assert "up to byte 8 of 8" in report.loss_messages()[0]
+
+
+@pytest.mark.parametrize("axis,shape", [(2, (2, 22)), (-1, (2, 0))])
+def test_when_a_multirate_axis_is_past_the_rank_or_holds_no_samples_expect_an_error_naming_the_key(tmp_path, axis,
+                                                                                                   shape):
+    data = make_episodes(1, 3)[0]
+    for where in ((), ("next",)):
+        data.set((*where, "tactile", "pac"), torch.zeros(3, *shape))
+    with Recorder(tmp_path / "r.mcap", multirate={"tactile/pac": (axis, 2200.0)}) as rec:
+        with pytest.raises(ShapeMismatchError, match=r"multirate key tactile/pac: axis .* (past the key's rank|no samples)"):
+            rec.write(data)
+    assert list(iter_episodes(tmp_path / "r.mcap")) == []  # the file is still complete, and holds nothing

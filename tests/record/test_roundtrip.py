@@ -192,3 +192,15 @@ def test_excluded_and_non_tensor_keys_are_not_recorded(tmp_path):
         rec.write(data)
     (e,) = _episodes(tmp_path / "r.mcap")
     assert_bit_exact(e.td, data[0].exclude("pixels", ("next", "pixels"), ("state", "half"), ("next", "state", "half")))
+
+
+def test_keys_with_a_zero_size_dimension_round_trip(tmp_path):
+    data = make_episodes(1, 5, seed=8)[0]
+    for where in ((), ("next",)):  # a state key, empty per step
+        data.set((*where, "contacts"), torch.zeros(5, 0, 3))
+    data.set("no_command", torch.zeros(5, 0, dtype=torch.int64))  # a root-only key
+    with Recorder(tmp_path / "r.mcap") as rec:
+        rec.write(data)
+    (e,) = _episodes(tmp_path / "r.mcap")
+    assert e.complete and e.td["contacts"].shape == (5, 0, 3) and e.td["no_command"].dtype == torch.int64
+    assert_bit_exact(e.td, data)
