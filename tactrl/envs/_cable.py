@@ -41,9 +41,8 @@ from ._cable_task import cable_frame, cable_specs
 from ._task import observation_leaves, step_output
 from ._seeding import EpisodeSeeder
 from ._motion import ArmTracking, ArmTrackingParams
-from ._mujoco import (
-    InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, mjcf_attachments, name2id,
-)
+from .._mjcf import mjcf_attachments
+from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
 from ._validation import check_action, coerce_params
 from ._workspace import PolarWorkspace
 

@@ -21,9 +21,8 @@ from torchrl.envs import EnvBase
 
 from ..primitives import FlipGeometry, PlanarArm
 from ..sensors import BioTacModel, BioTacParams, FingertipContacts
-from ._mujoco import (
-    InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, mjcf_attachments, name2id,
-)
+from .._mjcf import mjcf_attachments
+from ._mujoco import InstabilityMonitor, MjEnvCommon, OffscreenRenderer, keep_failed_state, load_model, name2id
 from ._page_task import FINGERS, JOINTS, page_frame, page_specs
 from ._page_world import PageWorldParams, page_flip_mjcf, page_flip_scene
 from ._seeding import RESET_SEED_KEY, EpisodeSeeder

@@ -37,6 +37,7 @@ import torch
 from foxglove.mcap import MCAPCompression, MCAPWriteOptions
 from tensordict import NonTensorData, NonTensorStack, TensorDictBase, is_tensor_collection
 
+from .._mjcf import mjcf_attachments
 from .._signals import install, pass_on, restore
 from ._errors import RecorderClosedError, RecordingError, ShapeMismatchError
 from ._schema import (
@@ -237,6 +238,7 @@ class Recorder:
         exclude: keys (or key prefixes) not to record.
         config: the run's resolved config (a mapping or ``DictConfig``) -> metadata ``tactrl.config``.
         params: world/sensor parameters -> attachment ``params.json``.
+        model_path: MJCF scene; it and every ``<include>`` become ``mjcf/<name>`` attachments.
         attachments: more files (paths) or ``(name, bytes, media_type)`` triples.
         metadata: more metadata records, ``name -> {str: str}``.
         handle_signals: on SIGINT/SIGTERM close the file with its summary (at once, or when a ``write`` in
@@ -256,7 +258,7 @@ class Recorder:
                  crc: bool = True, chunked: bool = True, time_key: str | Iterable[str] | None = ("time", "sim"),
                  timeline: str = "episodes", multirate: Mapping[Any, Any] | None = None,
                  exclude: Iterable[str | Iterable[str]] = (), config: Any = None,
-                 params: Mapping[str, Any] | None = None,
+                 params: Mapping[str, Any] | None = None, model_path: str | Path | None = None,
                  attachments: Iterable[str | Path | tuple[str, bytes, str]] = (),
                  metadata: Mapping[str, Mapping[str, str]] | None = None, handle_signals: bool = True,
                  fsync: bool = False, episode_gap_s: float = 1.0, live: bool = False,
@@ -288,10 +290,15 @@ class Recorder:
                 signal.getsignal(signal.SIGINT) is not _on_signal:
             log.warning("%s: made on a worker thread, the recorder is not closed on SIGINT/SIGTERM until one is "
                         "made on the main thread (only it may set signal handlers)", self.path)
+        if model_path is not None and not Path(model_path).is_file():
+            raise RecordingError(f"model_path {model_path} is not a file", path=self.path)
+        files = [*(() if model_path is None else mjcf_attachments(model_path)), *(  # read before the file is made
+            a if isinstance(a, tuple) else (Path(a).name, Path(a).read_bytes(), _MEDIA.get(Path(a).suffix, _BINARY))
+            for a in attachments)]
         self._sink = self._open_sink(chunk_size, compression, crc, chunked,
                                      (live_host, int(live_port)) if live else None)
         try:
-            self._write_provenance(config, params, attachments, metadata,
+            self._write_provenance(config, params, files, metadata,
                                    dict(chunk_size=chunk_size, compression=compression, crc=crc, chunked=chunked))
             self._episode_log = self._sink.channel(EPISODE_TOPIC, EPISODE_SCHEMA, {"tactrl.role": "episode"})
         except BaseException:
@@ -332,9 +339,7 @@ class Recorder:
         if params is not None:
             self._sink.attach("params.json", "application/json",
                               json.dumps(params, indent=2, sort_keys=True, default=str).encode())
-        for item in attachments:
-            p = None if isinstance(item, tuple) else Path(item)
-            name, data, media = item if p is None else (p.name, p.read_bytes(), _MEDIA.get(p.suffix, _BINARY))
+        for name, data, media in attachments:
             self._sink.attach(str(name), str(media), bytes(data))
 
     @contextmanager

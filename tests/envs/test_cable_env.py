@@ -14,7 +14,7 @@ from torchrl.envs import SerialEnv
 from torchrl.envs.utils import check_env_specs
 
 from tactrl.envs import CableEnv, CableWorldParams
-from tactrl.envs._mujoco import mjcf_attachments
+from tactrl._mjcf import mjcf_attachments
 from tactrl.policies import RandomSectorPolicy
 
 

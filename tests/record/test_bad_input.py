@@ -322,3 +322,9 @@ def test_when_a_multirate_axis_is_past_the_rank_or_holds_no_samples_expect_an_er
         with pytest.raises(ShapeMismatchError, match=r"multirate key tactile/pac: axis .* (past the key's rank|no samples)"):
             rec.write(data)
     assert list(iter_episodes(tmp_path / "r.mcap")) == []  # the file is still complete, and holds nothing
+
+
+def test_when_an_attachment_file_is_missing_expect_the_error_and_no_recording_left(tmp_path):
+    with pytest.raises(FileNotFoundError, match="notes.txt"):
+        Recorder(tmp_path / "r.mcap", attachments=[tmp_path / "notes.txt"])
+    assert not (tmp_path / "r.mcap").exists()

@@ -10,7 +10,7 @@ import torch
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
 from mcap.reader import make_reader
 
-from tactrl.record import Recorder, inspect_recording, iter_episodes, read_meta
+from tactrl.record import Recorder, RecordingError, inspect_recording, iter_episodes, read_meta
 from tactrl.record._schema import EPISODE_TOPIC, Episode
 
 from .conftest import assert_bit_exact, make_episodes, raw_messages
@@ -168,6 +168,21 @@ def test_metadata_and_attachments_explain_the_recording(tmp_path):
     assert set(meta.attachments) == {"params.json", "mjcf/part.xml", "notes.txt"}
     assert meta.attachments["mjcf/part.xml"] == b"<mujoco/>" and meta.attachments["notes.txt"] == b"cable 0.3 m"
     assert meta.episodes[0]["steps"] == "3" and meta.episodes[0]["reason"] == "done"
+
+
+def test_a_model_path_scene_is_attached_with_every_file_it_includes(tmp_path):
+    model = tmp_path / "m" / "scene.xml"
+    model.parent.mkdir()
+    model.write_text('<mujoco><include file="part.xml"/></mujoco>')
+    (model.parent / "part.xml").write_text("<mujoco/>")
+    with Recorder(tmp_path / "r.mcap", params={"gelsight": {"rows": 10}}, model_path=model) as rec:
+        rec.write(make_episodes(1, 3))
+    meta = read_meta(tmp_path / "r.mcap")
+    assert set(meta.attachments) == {"params.json", "mjcf/scene.xml", "mjcf/part.xml"}
+    assert meta.attachments["mjcf/part.xml"] == b"<mujoco/>"
+    with pytest.raises(RecordingError, match="model_path .*absent.xml is not a file"):
+        Recorder(tmp_path / "r2.mcap", model_path=tmp_path / "absent.xml")
+    assert not (tmp_path / "r2.mcap").exists()
 
 
 def test_topic_and_time_filters(tmp_path):
