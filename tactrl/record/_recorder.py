@@ -97,6 +97,7 @@ class _Channel:
     step_bytes: int                 # wire bytes per step
     parts: tuple[tuple[bytes, int, int, int], ...]  # per message of a step: constant head (sample field, shape,
     #                                 data header), log-time offset (ns), its bytes' span in the step's bytes
+    part_bytes: int                 # the heads' and data bytes of one step's messages
     log: Callable[[bytes, int], None]
 
 
@@ -389,7 +390,8 @@ class Recorder:
         meta = {"tactrl.key": json.dumps(list(key)), "tactrl.role": role,
                 "tactrl.dtype": str(t.dtype).removeprefix("torch."), "tactrl.shape": json.dumps(list(shape))}
         logger = self._sink.channel(topic, schema, meta | extra)
-        ch = _Channel(key, topic, t.dtype, shape, axis, step_bytes, parts, logger)
+        ch = _Channel(key, topic, t.dtype, shape, axis, step_bytes, parts,
+                      sum(len(p[0]) for p in parts) + step_bytes, logger)
         self._channels[(role, key)] = ch
         return ch
 
@@ -523,28 +525,26 @@ class Recorder:
                 for c, ra, na in groups["state"]]
         plan += [(c, ra[row, a:b], 0) for c, ra, _ in groups["root"]]
         plan += [(c, na[row, a:b], 1) for c, _, na in groups["next"]]
+        plan = [(c, memoryview(np.ascontiguousarray(v).reshape(-1)), j0, len(v)) for c, v, j0 in plan]  # uint8
         s0, base = stream.step + 1 - cont, stream.base_ns
         pres = [TensorView(episode=stream.episode, step=s0 + j).SerializeToString() for j in range(len(t_ns))]
-        logs = []  # per message of a step: its channel's log, [n, head + data] bytes, their width, time offset, span
-        for c, v, j0 in plan:
-            for head, off, lo, hi in c.parts:
-                rows = np.empty((len(v), len(head) + hi - lo), np.uint8)
-                rows[:, :len(head)], rows[:, len(head):] = np.frombuffer(head, np.uint8), v[:, lo:hi]
-                logs.append((c.log, memoryview(rows).cast("B"), rows.shape[1], off, j0, j0 + len(v)))
+        logs = [(c.log, c.parts, mv, j0, j0 + n, c.step_bytes) for c, mv, j0, n in plan]
         for j, pre in enumerate(pres):  # the hot loop: one foxglove log call per message, nothing else per message
             t_log = base + int(t_ns[j])
-            for log, mv, w, off, j0, j1 in logs:
+            for log, parts, mv, j0, j1, nb in logs:
                 if j0 <= j < j1:
-                    o = (j - j0) * w
-                    log(pre + mv[o:o + w], t_log + off)
-        self.stats.messages += sum(j1 - j0 for *_, j0, j1 in logs)
-        self.stats.payload_bytes += sum(sum(map(len, pres[j0:j1])) + (j1 - j0) * w for _, _, w, _, j0, j1 in logs)
+                    o = (j - j0) * nb
+                    for head, off, lo, hi in parts:
+                        log(pre + head + mv[o + lo:o + hi], t_log + off)
+        self.stats.messages += sum(n * len(c.parts) for c, _, _, n in plan)
+        self.stats.payload_bytes += sum(sum(map(len, pres[j0:j0 + n])) * len(c.parts) + n * c.part_bytes
+                                        for c, _, j0, n in plan)
         last_off = max((p[1] for c, *_ in plan for p in c.parts[-1:]), default=0)
         last = base + int(t_ns.max()) + last_off
         stream.step, stream.last_ns = s0 + len(t_ns) - 1, base + int(t_ns[-1])
         self._timeline_ns = max(self._timeline_ns, last, stream.last_ns)
         if stream.mode == "transitions":
-            stream.carry = {c.key: v[-1].tobytes() for c, v, _ in plan[:len(groups["state"])]}
+            stream.carry = {c.key: mv[len(mv) - c.step_bytes:].tobytes() for c, mv, _, _ in plan[:len(groups["state"])]}
 
     def _marker(self, log_ns: int, event) -> None:
         data = event.SerializeToString()
