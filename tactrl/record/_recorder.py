@@ -116,8 +116,8 @@ class _Stream:
 
 
 class _Sink:
-    """foxglove-sdk's MCAP writer (Rust; zstd on its own thread) and the optional WebSocket server (``live``), on
-    a ``foxglove.Context`` of this recorder's own, so several recorders never share channels."""
+    """foxglove-sdk's MCAP writer (Rust) and the optional WebSocket server (``live``), on a ``foxglove.Context``
+    of this recorder's own, so several recorders never share channels."""
 
     def __init__(self, path: Path, chunk_size: int, compression: str, crc: bool, chunked: bool,
                  live: tuple[str, int] | None) -> None:
@@ -135,7 +135,12 @@ class _Sink:
                                 profile="", calculate_chunk_crcs=crc, calculate_data_section_crc=crc,
                                 calculate_summary_section_crc=crc, calculate_attachment_crcs=crc,
                                 compression_level=int(compression == "zstd"), compression_threads=0)
-        self.writer = foxglove.open_mcap(path, allow_overwrite=True, context=self.context, writer_options=opts)
+        try:
+            self.writer = foxglove.open_mcap(path, allow_overwrite=True, context=self.context, writer_options=opts)
+        except BaseException:
+            if self.server is not None:  # the port goes back with the failed recorder
+                self.server.stop()
+            raise
         self.metadata, self.flush = self.writer.write_metadata, self.writer.flush  # flush: close the chunk, to the OS
 
     def channel(self, topic: str, schema: str, metadata: dict[str, str]) -> Callable[[bytes, int], None]:
@@ -272,7 +277,6 @@ class Recorder:
         if self.path.exists() and not overwrite:  # never replace a file tactrl was not told to
             raise FileExistsError(f"{self.path}: exists; the Recorder writes a new file only "
                                   "(choose another path, or pass overwrite=True to replace it)")
-        self.path.parent.mkdir(parents=True, exist_ok=True)
         self.time_key = None if time_key is None else as_key(time_key)
         self.timeline, self.fsync, self.flush_s, self._flushed_at = timeline, fsync, flush_s, time.monotonic()
         self.multirate = {as_key(k): MultiRate.of(v) for k, v in (multirate or {}).items()}
@@ -293,9 +297,15 @@ class Recorder:
                         "made on the main thread (only it may set signal handlers)", self.path)
         if model_path is not None and not Path(model_path).is_file():
             raise RecordingError(f"model_path {model_path} is not a file", path=self.path)
-        files = [*(() if model_path is None else mjcf_attachments(model_path)), *(  # read before the file is made
-            a if isinstance(a, tuple) else (Path(a).name, Path(a).read_bytes(), _MEDIA.get(Path(a).suffix, _BINARY))
-            for a in attachments)]
+        files: dict[str, tuple[bytes, str]] = {}  # name -> (data, media type), read before the file is made
+        for a in [*(() if model_path is None else mjcf_attachments(model_path)), *attachments]:
+            a = a if isinstance(a, tuple) else (Path(a).name, Path(a).read_bytes(), _MEDIA.get(Path(a).suffix, _BINARY))
+            if len(a) != 3 or not isinstance(a[1], (bytes, bytearray, memoryview)):
+                raise TypeError(f"Recorder: attachment {a!r:.80}: expected a path or a (name, bytes, media_type) triple")
+            if str(a[0]) in files or (params is not None and str(a[0]) == "params.json"):
+                raise ValueError(f"Recorder: attachment name {str(a[0])!r} given twice")
+            files[str(a[0])] = (bytes(a[1]), str(a[2]))
+        self.path.parent.mkdir(parents=True, exist_ok=True)
         self._sink = self._open_sink(chunk_size, compression, crc, chunked,
                                      (live_host, int(live_port)) if live else None)
         try:
@@ -340,8 +350,8 @@ class Recorder:
         if params is not None:
             self._sink.attach("params.json", "application/json",
                               json.dumps(params, indent=2, sort_keys=True, default=str).encode())
-        for name, data, media in attachments:
-            self._sink.attach(str(name), str(media), bytes(data))
+        for name, (data, media) in attachments.items():
+            self._sink.attach(name, media, data)
 
     @contextmanager
     def _locked(self):

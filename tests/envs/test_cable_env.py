@@ -287,3 +287,24 @@ def test_mjcf_attachments_carry_every_file_mujoco_loads_for_the_scene(tmp_path, 
         mjcf_attachments(tmp_path / "absent.xml")
     names = [name for name, _, _ in CableEnv(seed=0).mjcf_attachments()]
     assert names == ["mjcf/scene.xml", "mjcf/cable.xml"]  # the packaged scene includes the cable model
+
+
+def test_mjcf_attachments_name_files_outside_the_folder_apart_and_follow_the_given_path(tmp_path, caplog):
+    (tmp_path / "scene").mkdir()
+    (tmp_path / "common").mkdir()
+    scene = tmp_path / "scene" / "scene.xml"
+    scene.write_text('<mujoco><include file="arm.xml"/><include file="../common/arm.xml"/></mujoco>')
+    (tmp_path / "scene" / "arm.xml").write_text('<mujoco><worldbody><body name="a1"/></worldbody></mujoco>')
+    (tmp_path / "common" / "arm.xml").write_text(
+        '<?xml version="1.0" encoding="x-made-up"?><mujoco><worldbody><body name="c1"/></worldbody></mujoco>')
+    (tmp_path / "b").mkdir()  # the scene file linked from another folder: MuJoCo reads includes from there
+    (tmp_path / "b" / "scene.xml").symlink_to(scene)
+    (tmp_path / "b" / "arm.xml").write_text('<mujoco><worldbody><body name="b1"/></worldbody></mujoco>')
+    with caplog.at_level(logging.WARNING):
+        for path, arm in ((scene, "a1"), (tmp_path / "b" / "scene.xml", "b1")):
+            model = mujoco.MjModel.from_xml_path(str(path))  # the reference: the bodies MuJoCo loads from this path
+            assert [model.body(i).name for i in range(model.nbody)] == ["world", arm, "c1"]
+            got = {name: data for name, data, _ in mjcf_attachments(path)}
+            assert list(got) == ["mjcf/scene.xml", "mjcf/arm.xml", "mjcf/../common/arm.xml"], path
+            assert arm.encode() in got["mjcf/arm.xml"], path
+    assert "not readable here" in caplog.text  # the unknown encoding MuJoCo's parser ignores

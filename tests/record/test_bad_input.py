@@ -328,3 +328,11 @@ def test_when_an_attachment_file_is_missing_expect_the_error_and_no_recording_le
     with pytest.raises(FileNotFoundError, match="notes.txt"):
         Recorder(tmp_path / "r.mcap", attachments=[tmp_path / "notes.txt"])
     assert not (tmp_path / "r.mcap").exists()
+
+
+@pytest.mark.parametrize("item,error", [(("a.txt", "text", "text/plain"), TypeError), (("a.txt", b"x"), TypeError),
+                                        (("params.json", b"{}", "application/json"), ValueError)])
+def test_when_an_attachment_is_malformed_or_named_twice_expect_an_error_naming_it_and_no_file(tmp_path, item, error):
+    with pytest.raises(error, match=r"attachment .*a\.txt|attachment name 'params\.json' given twice"):
+        Recorder(tmp_path / "new" / "r.mcap", params={"k": 1}, attachments=[item])
+    assert not (tmp_path / "new").exists()  # not even the folder
