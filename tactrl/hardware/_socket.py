@@ -2,8 +2,10 @@
 that speaks the same protocol (:mod:`tactrl.hardware._wire`).
 
 Requests go over a REQ socket in ZeroMQ's relaxed, correlated mode (a timed-out request never wedges the
-socket; a late reply to it is dropped), each with its own timeout; ``stop`` goes one-way over a separate
-DEALER socket, so the watchdog thread or a signal handler can stop the robot while a request is in flight.
+socket; a late reply to it is dropped), each with its own timeout; ``stop`` goes over a separate DEALER
+socket, so the watchdog thread or a signal handler can stop the robot while a request is in flight, and waits
+up to 0.1 s for the server's ack (a SIGTERM acting right after it would otherwise end the process before
+ZeroMQ's I/O thread sent the stop).
 """
 
 from __future__ import annotations
@@ -192,9 +194,14 @@ class SocketDriver(RobotDriver):
         try:
             if self._stop_sock is not None:
                 try:
-                    self._stop_sock.send_multipart([b"", pack({"op": "stop", "oneway": True})], flags=zmq.NOBLOCK)
+                    self._stop_sock.send_multipart([b"", pack({"op": "stop"})], flags=zmq.NOBLOCK)
                 except zmq.Again:  # no connection: the server's own watchdog stops the robot
-                    pass
+                    return
+                # wait (briefly) for the server's ack: zmq sends from its own thread, so a signal acting right after
+                # this call (SIGTERM's default: the process ends) could otherwise drop the stop before it left
+                if self._stop_sock.poll(int(min(self.timeout_s, 0.1) * 1000), zmq.POLLIN):
+                    while self._stop_sock.poll(0, zmq.POLLIN):  # this ack, and any left by an earlier stop
+                        self._stop_sock.recv_multipart()
         finally:
             self._stop_lock.release()
 
