@@ -162,12 +162,13 @@ def check_summary(path: Path) -> tuple[Any, str | None]:
             if start == 0:
                 return None, None
             f.seek(start)
-            if not crc or (got := zlib.crc32(f.read(size - 12 - start))) == crc:
-                f.seek(0)
-                return make_reader(f).get_summary(), None
+            if crc and (got := zlib.crc32(f.read(size - 12 - start))) != crc:
+                return None, (f"summary section CRC mismatch (footer says {crc:#010x}, bytes {start}..{size} "
+                              f"give {got:#010x})")
+            f.seek(0)
+            return make_reader(f).get_summary(), None
     except (*_READ_ERRORS, OSError) as err:
         return None, f"unreadable summary section ({err})"
-    return None, f"summary section CRC mismatch (footer says {crc:#010x}, bytes {start}..{size} give {got:#010x})"
 
 
 def scan(path: str | Path, report: ScanReport, *, validate_crcs: bool = True,
@@ -422,9 +423,11 @@ def iter_episodes(paths: str | Path | Iterable[str | Path], *, topics: Iterable[
                 rep.log_times.setdefault(msg.channel_id, array("q")).append(msg.log_time)
                 rep.message_bytes += len(msg.data) + 31  # opcode, length and 22 bytes of fixed fields
             yield from asm.message(msg, offset)
-        orphans = f"{path}: {asm.orphans} messages skipped: their channel definition was in a lost chunk"
-        for line in rep.loss_messages() + [orphans] * (asm.orphans > 0):
+        for line in rep.loss_messages():
             warnings.warn(RecordingLossWarning(line), stacklevel=2)
+        if asm.orphans:
+            warnings.warn(RecordingLossWarning(f"{path}: {asm.orphans} messages skipped: their channel definition "
+                                               "was in a lost chunk"), stacklevel=2)
         asm.check_topics()
         yield from (e for ep in sorted(asm.open) for e in asm.finalize(ep))
 

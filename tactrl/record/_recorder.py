@@ -42,7 +42,7 @@ from .._signals import install, pass_on, restore
 from ._errors import RecorderClosedError, RecordingError, ShapeMismatchError
 from ._schema import (
     ENCODING, EPISODE_METADATA, EPISODE_SCHEMA, EPISODE_TOPIC, SCHEMA_DATA, Episode, TensorView, as_key,
-    tensor_head, to_wire, wire_schema,
+    as_topic, tensor_head, to_wire, wire_schema,
 )
 
 log = logging.getLogger(__name__)
@@ -381,7 +381,7 @@ class Recorder:
                                          f"as {list(ch.shape)} {ch.dtype}", path=self.path, channel=ch.topic)
             return ch
         (schema, wire), mr = wire_schema(t.dtype), self.multirate.get(key)
-        topic = ("/next/" if role == "next" else "/") + "/".join(key)
+        topic = as_topic(("next", *key) if role == "next" else key)
         axis, offsets, extra = None, (0,), {}
         if mr is not None:
             if not -len(shape) <= mr.axis < len(shape) or not shape[mr.axis]:  # no samples: no message to carry it
