@@ -20,16 +20,16 @@ def mjcf_attachments(model_path: str | Path) -> list[tuple[str, bytes, str]]:
     main = Path(os.path.abspath(model_path))
     if not main.is_file():
         raise FileNotFoundError(f"MJCF model not found: {model_path}")
-    seen: dict[Path, Path] = {}  # real file -> the path it was included by
+    seen: dict[Path, Path] = {}  # real file -> the path MuJoCo reaches it by (the attachment's name)
     todo = [main]
     while todo:
         p = todo.pop(0)
-        if p.resolve() in seen:
+        if (real := p.resolve()) in seen:
             continue
         if not p.is_file():
             log.warning("MJCF include %s (of %s) not found: not attached", p, main)
             continue
-        seen[p.resolve()] = p
+        seen[real] = p
         try:
             todo += [Path(os.path.normpath(main.parent / i.get("file", "")))
                      for i in ElementTree.parse(p).getroot().iter("include")]

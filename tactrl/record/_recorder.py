@@ -299,7 +299,8 @@ class Recorder:
             raise RecordingError(f"model_path {model_path} is not a file", path=self.path)
         files: dict[str, tuple[bytes, str]] = {}  # name -> (data, media type), read before the file is made
         for a in [*(() if model_path is None else mjcf_attachments(model_path)), *attachments]:
-            a = a if isinstance(a, tuple) else (Path(a).name, Path(a).read_bytes(), _MEDIA.get(Path(a).suffix, _BINARY))
+            if not isinstance(a, tuple):
+                a = (p := Path(a)).name, p.read_bytes(), _MEDIA.get(p.suffix, _BINARY)
             if len(a) != 3 or not isinstance(a[1], (bytes, bytearray, memoryview)):
                 raise TypeError(f"Recorder: attachment {a!r:.80}: expected a path or a (name, bytes, media_type) triple")
             if str(a[0]) in files or (params is not None and str(a[0]) == "params.json"):
