@@ -398,6 +398,18 @@ def _kernel_name(k: Any) -> str:
     return f"{type(k).__name__}({_kernel_name(inner)})" if inner is not None else type(k).__name__
 
 
+def per_point(model: Any, values: Any) -> np.ndarray:
+    """A gpytorch SVGP's mean or variance at n points -> float64 ``[n, n_out]``: an
+    ``IndependentMultitaskVariationalStrategy`` gives ``[n, n_out]``, a batched ``VariationalStrategy`` (one GP
+    per output) ``[n_out, n]``, an unbatched one ``[n]``."""
+    import torch
+
+    v = values.detach().to(torch.float64)
+    if hasattr(model.variational_strategy, "base_variational_strategy") or v.dim() < 2:
+        return v.reshape(v.shape[0], -1).numpy()
+    return v.reshape(-1, v.shape[-1]).T.numpy()
+
+
 def _verify(model: Any, likelihood: Any, exported: ExportedSVGP, p: SVGPParameters) -> None:
     """Compare with gpytorch at the inducing points of output 0 and points between them (eval mode)."""
     import torch
@@ -410,13 +422,11 @@ def _verify(model: Any, likelihood: Any, exported: ExportedSVGP, p: SVGPParamete
     model.eval()
     likelihood.eval()
     try:
-        dtype = model.variational_strategy.base_variational_strategy.inducing_points.dtype \
-            if hasattr(model.variational_strategy, "base_variational_strategy") \
-            else model.variational_strategy.inducing_points.dtype
+        strategy = model.variational_strategy
+        dtype = getattr(strategy, "base_variational_strategy", strategy).inducing_points.dtype
         with torch.no_grad():
             out = likelihood(model(torch.as_tensor(probe, dtype=dtype)))
-            g_mean = out.mean.detach().to(torch.float64).reshape(len(probe), -1).numpy()
-            g_var = out.variance.detach().to(torch.float64).reshape(len(probe), -1).numpy()
+            g_mean, g_var = per_point(model, out.mean), per_point(model, out.variance)
     finally:
         model.train(was[0])
         likelihood.train(was[1])

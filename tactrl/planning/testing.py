@@ -25,6 +25,8 @@ import gpytorch
 import numpy as np
 import torch
 
+from ._export import per_point
+
 __all__ = ["ContractSVGP", "PolarLatentSystem", "SyntheticLatentGP", "fit_latent_gp", "fit_svgp", "make_svgp"]
 
 
@@ -236,8 +238,8 @@ class SyntheticLatentGP:
         z = (np.concatenate([x, u], axis=-1) - self.input_shift) / self.input_scale
         with torch.no_grad():
             out = self.likelihood(self.model(torch.as_tensor(z)))
-        mean = out.mean.reshape(len(z), -1).numpy()
-        return (x + mean if self.predicts_increment else mean), out.variance.reshape(len(z), -1).numpy()
+        mean = per_point(self.model, out.mean)
+        return (x + mean if self.predicts_increment else mean), per_point(self.model, out.variance)
 
 
 def fit_latent_gp(system: PolarLatentSystem, *, transitions: int = 1500, num_inducing: int = 100,

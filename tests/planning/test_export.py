@@ -14,7 +14,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from tactrl.planning import ExportedSVGP, PlannerError, UnsupportedModelError, export_svgp
-from tactrl.planning.testing import ContractSVGP, fit_svgp, make_svgp
+from tactrl.planning.testing import ContractSVGP, SyntheticLatentGP, fit_svgp, make_svgp
 
 TOL = 1e-9  # the bound: export equals gpytorch to 1e-9 (float64 models)
 
@@ -24,8 +24,10 @@ def _gpytorch(model, likelihood, z):
         lat = model(torch.as_tensor(z))
         out = likelihood(lat)
     n = len(z)
-    return (out.mean.reshape(n, -1).numpy(), out.variance.reshape(n, -1).numpy(),
-            lat.variance.reshape(n, -1).numpy())
+    if isinstance(model.variational_strategy, gpytorch.variational.IndependentMultitaskVariationalStrategy):
+        return out.mean.reshape(n, -1).numpy(), out.variance.reshape(n, -1).numpy(), lat.variance.reshape(n, -1).numpy()
+    # a batched VariationalStrategy (one GP per output, no multitask wrapper): [n_out, n]
+    return tuple(v.reshape(-1, n).T.numpy() for v in (out.mean, out.variance, lat.variance))
 
 
 def _exported(e: ExportedSVGP, z):
@@ -46,7 +48,7 @@ def _assert_matches(model, likelihood, e, z, tol=TOL):
 @given(n_in=st.integers(1, 5), n_out=st.integers(1, 3), m=st.integers(1, 40), ard=st.booleans(),
        mean=st.sampled_from(["constant", "zero"]), multitask=st.booleans(), seed=st.integers(0, 10_000))
 def test_export_equals_gpytorch_on_random_models(n_in, n_out, m, ard, mean, multitask, seed):
-    multitask = multitask or n_out > 1
+    # multitask=False with n_out > 1: a batched VariationalStrategy, gpytorch's outputs [n_out, n]
     model, likelihood = make_svgp(n_in, n_out, m, ard=ard, mean=mean, multitask=multitask, seed=seed)
     e = export_svgp(model, likelihood)
     assert (e.n_in, e.n_out, e.num_inducing) == (n_in, n_out, m)
@@ -55,6 +57,21 @@ def test_export_equals_gpytorch_on_random_models(n_in, n_out, m, ard, mean, mult
     # far from every inducing point the latent variance is the prior's (σ²_f + jitter)
     far = np.full((1, n_in), 1e3)
     np.testing.assert_allclose(_exported(e, far)[2][0], e.prior_var, atol=1e-12)
+
+
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_export_verifies_a_batched_strategy_without_a_multitask_wrapper(dtype):
+    # gpytorch gives [n_out, n] for one GP per output without IndependentMultitaskVariationalStrategy; the
+    # export's own check read it as [n, n_out] and refused the model (a reviewer's reproducer)
+    model, likelihood = make_svgp(3, 2, 8, multitask=False, seed=123, dtype=dtype)
+    e = export_svgp(model, likelihood)  # verify=True compares with gpytorch
+    z = np.random.default_rng(5).normal(size=(6, 3)).astype(np.float64 if dtype == torch.float64 else np.float32)
+    _assert_matches(model, likelihood, e, z, tol=TOL if dtype == torch.float64 else 1e-5)
+    if dtype == torch.float64:  # the synthetic latent GP's predict reads the same layout (x: 2-D, u: 1-D)
+        mean, var = SyntheticLatentGP(model, likelihood, np.zeros(3), np.ones(3)).predict(z[:, :2], z[:, 2:])
+        em, ev, _ = _exported(e, z)
+        np.testing.assert_allclose(mean, z[:, :2] + em, rtol=0, atol=TOL)
+        np.testing.assert_allclose(var, ev, rtol=0, atol=TOL)
 
 
 def test_export_equals_gpytorch_on_a_trained_model():
