@@ -41,7 +41,7 @@ from ._schema import (
 
 Key = tuple[str, ...]
 _MAGIC = b"\x89MCAP0\r\n"
-_READ_ERRORS = (McapError, struct.error, ValueError, EOFError, UnicodeDecodeError, MemoryError)
+_READ_ERRORS = (McapError, struct.error, ValueError, EOFError, UnicodeDecodeError, MemoryError, OverflowError)
 
 
 def recording_files(paths: str | Path | Iterable[str | Path]) -> list[Path]:
@@ -171,6 +171,15 @@ def check_summary(path: Path) -> tuple[Any, str | None]:
         return None, f"unreadable summary section ({err})"
 
 
+def summary_channels(path: Path, report: ScanReport) -> bool:
+    """Put the channels of a summary whose CRC checks out into ``report`` (a damaged chunk may hold their
+    definitions) and say whether there were any; a mismatch goes to ``report.summary_error``."""
+    summary, report.summary_error = check_summary(path)
+    if summary is not None:
+        report.channels |= {c.id: ChannelInfo(c, summary.schemas.get(c.schema_id)) for c in summary.channels.values()}
+    return summary is not None
+
+
 def scan(path: str | Path, report: ScanReport, *, validate_crcs: bool = True,
          start_ns: int | None = None, end_ns: int | None = None, strict: bool = False,
          decode_chunks: bool = True) -> Iterator[tuple[Message, int]]:
@@ -222,7 +231,7 @@ def scan(path: str | Path, report: ScanReport, *, validate_crcs: bool = True,
             in_summary |= isinstance(rec, DataEnd)  # the summary's copies of schemas and channels are not read
             report.complete |= isinstance(rec, Footer)
             for r in inner:
-                if isinstance(r, Message):
+                if isinstance(r, Message) and not in_summary:  # a summary record damaged into a message opcode
                     report.messages += 1
                     yield r, start
                 elif isinstance(r, Schema) and not in_summary:
@@ -409,13 +418,11 @@ def iter_episodes(paths: str | Path | Iterable[str | Path], *, topics: Iterable[
     want = None if topics is None else {as_topic(t) for t in topics}
     for path in recording_files(paths):
         rep = report if report is not None else ScanReport(path)
-        summary, rep.summary_error = check_summary(path)
+        summarized = summary_channels(path, rep)
         if rep.summary_error and strict:
             raise RecordingError(rep.summary_error, path=path)
         asm = _Assembler(path, rep, want, window, count_only, strict)
-        # a summary that passed its CRC gives every channel up front (a damaged chunk may hold its definition)
-        if summary is not None:
-            rep.channels |= {c.id: ChannelInfo(c, summary.schemas.get(c.schema_id)) for c in summary.channels.values()}
+        if summarized:
             asm.check_topics()
         for msg, offset in scan(path, rep, validate_crcs=validate_crcs, start_ns=window[0], end_ns=window[1],
                                 strict=strict):

@@ -383,6 +383,10 @@ class Recorder:
             return ch
         (schema, wire), mr = wire_schema(t.dtype), self.multirate.get(key)
         topic = as_topic(("next", *key) if role == "next" else key)
+        if any("/" in k or not k for k in key) or topic in {EPISODE_TOPIC, *(c.topic for c in self._channels.values())}:
+            raise RecordingError(f"key {key} ({role}): topic {topic} is taken (by another key, this key in another "
+                                 "role, or tactrl's episodes) or a key part is empty or holds '/', the topic separator",
+                                 path=self.path, channel=topic)
         axis, offsets, extra = None, (0,), {}
         if mr is not None:
             if not -len(shape) <= mr.axis < len(shape) or not shape[mr.axis]:  # no samples: no message to carry it
@@ -429,11 +433,11 @@ class Recorder:
         self._check_open()
         if not isinstance(td, TensorDictBase):
             raise TypeError(f"Recorder.write expects a TensorDict, got {type(td).__name__}")
+        if td.batch_dims and not td.batch_size.numel():
+            return
         td = td.reshape(1, 1) if td.batch_dims == 0 else td.unsqueeze(0) if td.batch_dims == 1 else \
             td.reshape(-1, td.shape[-1])
         n_rows, n_steps = td.shape
-        if n_rows == 0 or n_steps == 0:
-            return
         root, nxt, has_next = {}, {}, "next" in td.keys()
         for key, v in td.items(include_nested=True, leaves_only=True, is_leaf=_leaf):
             key = (key,) if isinstance(key, str) else tuple(key)
@@ -510,9 +514,10 @@ class Recorder:
             if not cont:
                 self._end_episode(row, "break")
                 t0, tid = int(t_ns[0]), None if traj is None else int(traj[row, a])
+                first = min((c.parts[0][1] for g in groups.values() for c, _, _ in g if c.parts), default=0)
                 base = 0 if (rt is None and nt is None) or self.timeline == "absolute" else \
-                    self._timeline_ns + self._gap_ns - t0
-                if base + t0 + min((c.parts[0][1] for g in groups.values() for c, _, _ in g if c.parts), default=0) < 0:
+                    self._timeline_ns + self._gap_ns - t0 - first  # the earliest multi-rate sample after the gap
+                if base + t0 + first < 0:
                     raise RecordingError(f"log_time {base + t0} ns is before the epoch (time key {self.time_key}, "
                                          f"timeline={self.timeline!r}); use timeline='episodes'", path=self.path)
                 stream = self._streams[row] = _Stream(self._next_episode, signature, mode, traj=tid, base_ns=base,

@@ -19,7 +19,7 @@ from google.protobuf.message import DecodeError
 from mcap.writer import CompressionType, Writer
 
 from ._errors import RecordingError
-from ._reader import ScanReport, iter_episodes, scan
+from ._reader import ScanReport, iter_episodes, scan, summary_channels
 from ._schema import EPISODE_METADATA, Episode
 
 
@@ -55,30 +55,38 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
     if path.resolve() == out_path.resolve():
         raise RecordingError("recover: out_path must differ from path", path=path)
     report = ScanReport(path)
+    summary_channels(path, report)
     out_path.parent.mkdir(parents=True, exist_ok=True)
     tmp = out_path.with_name(f".{out_path.name}.tmp")
     sids, ids, events = {}, {}, {"begin": set(), "end": set()}
+
+    def register(w: Writer) -> None:  # every channel read so far, with messages or not (an episode names them all)
+        for cid, info in report.channels.items():
+            ch, s = info.channel, info.schema
+            if cid in ids or (ch.schema_id and s is None):  # no schema (yet, or lost with a chunk): not yet
+                continue
+            if ch.schema_id and ch.schema_id not in sids:
+                sids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
+            ids[cid] = w.register_channel(ch.topic, ch.message_encoding, sids.get(ch.schema_id, 0), dict(ch.metadata))
+
     try:
         with open(tmp, "wb") as fh:
             w = Writer(fh, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
             w.start(profile="", library="tactrl recover")
             n_msgs = 0
             for msg, _ in scan(path, report):
-                info = report.channels.get(msg.channel_id)
-                ch, s = (None, None) if info is None else (info.channel, info.schema)
-                if msg.channel_id not in ids and ch is not None and (not ch.schema_id or s is not None):
-                    if ch.schema_id and ch.schema_id not in sids:  # channels and schemas registered on first use
-                        sids[ch.schema_id] = w.register_schema(s.name, s.encoding, s.data)
-                    ids[msg.channel_id] = w.register_channel(ch.topic, ch.message_encoding, sids.get(ch.schema_id, 0),
-                                                             dict(ch.metadata))
+                if msg.channel_id not in ids or len(ids) < len(report.channels):
+                    register(w)
                 if msg.channel_id not in ids:
                     continue
+                ch = report.channels[msg.channel_id].channel
                 if ch.metadata.get("tactrl.role") == "episode":
                     with suppress(DecodeError):
                         ev = Episode.FromString(msg.data)
                         events.get(ev.event, set()).add(ev.episode)
                 w.add_message(ids[msg.channel_id], msg.log_time, msg.data, msg.publish_time, msg.sequence)
                 n_msgs += 1
+            register(w)
             for m in report.metadata:
                 w.add_metadata(m.name, dict(m.metadata))
             for a in report.attachments:

@@ -23,6 +23,7 @@ from collections.abc import Iterable
 import numpy as np
 import torch
 from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+from google.protobuf.message import DecodeError
 
 ENCODING, EPISODE_SCHEMA, EPISODE_TOPIC, EPISODE_METADATA = "protobuf", "tactrl.Episode", "/tactrl/episode", "tactrl.episode"
 _F = descriptor_pb2.FieldDescriptorProto
@@ -74,8 +75,12 @@ def shape_bytes(shape: tuple[int, ...]) -> bytes:
     return TensorView.FromString(_Float(shape=list(shape)).SerializeToString()).shape
 
 
-def parse_shape(payload: bytes) -> list[int]:
-    return list(_Float.FromString(TensorView(shape=payload).SerializeToString()).shape)
+def parse_shape(payload: bytes) -> list[int] | str:
+    """The shape a ``TensorView.shape`` payload holds (its bytes' hex where they are not a packed shape)."""
+    try:
+        return list(_Float.FromString(TensorView(shape=payload).SerializeToString()).shape)
+    except DecodeError:
+        return f"<undecodable {payload[:16].hex()}>"
 
 
 def tensor_head(shape: tuple[int, ...], nbytes: int) -> bytes:

@@ -336,3 +336,92 @@ def test_when_an_attachment_is_malformed_or_named_twice_expect_an_error_naming_i
     with pytest.raises(error, match=r"attachment .*a\.txt|attachment name 'params\.json' given twice"):
         Recorder(tmp_path / "new" / "r.mcap", params={"k": 1}, attachments=[item])
     assert not (tmp_path / "new").exists()  # not even the folder
+
+
+def _records(path):
+    """(offset, record) of every top-level record (chunks whole)."""
+    from mcap.stream_reader import StreamReader
+
+    with open(path, "rb") as f:
+        f.read(8)
+        pos, out = 8, []
+        for rec in StreamReader(f, skip_magic=True, emit_chunks=True).records:
+            out.append((pos, rec))
+            pos = f.tell()
+    return out
+
+
+def test_when_a_chunk_length_field_is_damaged_expect_a_typed_cut_not_an_overflow_error(recording, tmp_path):
+    from mcap.records import Chunk
+
+    path, data = recording
+    raw = bytearray(path.read_bytes())
+    offset, chunk = next((o, r) for o, r in _records(path) if isinstance(r, Chunk))
+    # opcode, record length, start/end time, uncompressed size, CRC, compression string; then the records
+    # length, whose top byte set asks for ~2**63 bytes
+    raw[offset + 1 + 8 + 8 + 8 + 8 + 4 + 4 + len(chunk.compression) + 7] ^= 0x80
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(raw))
+    eps, lost = _read(bad)  # the summary still names the channels; the data from the damaged chunk on is lost
+    assert lost and all(not e.complete or e.td is not None for e in eps)
+    with pytest.raises(RecordingError):
+        list(iter_episodes(bad, strict=True))
+
+
+def test_when_a_summary_record_is_damaged_into_a_message_expect_it_ignored_and_the_data_whole(recording, tmp_path):
+    from mcap.records import Channel, DataEnd
+
+    path, data = recording
+    records = _records(path)
+    end = next(i for i, (_, r) in enumerate(records) if isinstance(r, DataEnd))
+    offset = next(o for o, r in records[end:] if isinstance(r, Channel))
+    raw = bytearray(path.read_bytes())
+    raw[offset] ^= 0x01  # the summary's copy of a channel: opcode 0x04 (Channel) -> 0x05 (Message)
+    bad = tmp_path / "bad.mcap"
+    bad.write_bytes(bytes(raw))
+    eps, lost = _read(bad)
+    assert len(eps) == len(data) and all(e.complete for e in eps)
+    for e in eps:
+        assert_bit_exact(e.td, data[e.episode])
+    assert any("summary section CRC mismatch" in m for m in lost), lost
+
+
+def test_when_an_unchecked_message_has_a_damaged_shape_expect_shape_mismatch_error(tmp_path):
+    path = tmp_path / "bare.mcap"
+    with Recorder(path, chunked=False, crc=False) as rec:  # bare messages, no CRC: damage reaches the decoder
+        rec.write(make_episodes(1, 5)[0])
+    raw = path.read_bytes()
+    at = raw.index(tensor_head((5, 2), 40))  # the markers' shape field in the first message holding it
+    for offset in range(at, at + 6):
+        damaged = bytearray(raw)
+        damaged[offset] ^= 0x80
+        (tmp_path / "bad.mcap").write_bytes(bytes(damaged))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            with pytest.raises(ShapeMismatchError, match="/tactile/markers"):
+                list(iter_episodes(tmp_path / "bad.mcap"))
+
+
+@pytest.mark.parametrize("td", [
+    lambda: {"a/b": torch.zeros(4, 1), "a": {"b": torch.ones(4, 1)}},  # two keys, one topic
+    lambda: {"next/x": torch.zeros(4, 1)},                              # a slash inside one key
+    lambda: {"tactrl": {"episode": torch.zeros(4, 1)}},                 # tactrl's own episode channel
+], ids=["slash_key_and_nested_key", "slash_key", "episode_topic"])
+def test_when_two_keys_would_share_a_topic_expect_an_error_naming_the_key_and_no_data_lost_silently(tmp_path, td):
+    from tensordict import TensorDict
+
+    with Recorder(tmp_path / "r.mcap") as rec:
+        with pytest.raises(RecordingError, match="topic .* is taken"):
+            rec.write(TensorDict(td(), [4]))
+    assert list(iter_episodes(tmp_path / "r.mcap")) == []
+
+
+def test_when_a_multirate_window_is_longer_than_the_episode_gap_expect_it_recorded(tmp_path):
+    from tensordict import TensorDict
+
+    x = torch.randn(3, 30)
+    td = TensorDict({"x": x, "time": {"sim": torch.arange(3, dtype=torch.float64) * 2.0}}, [3])
+    with Recorder(tmp_path / "r.mcap", multirate={"x": (0, 20.0)}, episode_gap_s=1.0) as rec:  # 1.45 s per step
+        rec.write(td)
+    (ep,) = iter_episodes(tmp_path / "r.mcap")
+    assert torch.equal(ep.td["x"], x)

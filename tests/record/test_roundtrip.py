@@ -219,3 +219,14 @@ def test_keys_with_a_zero_size_dimension_round_trip(tmp_path):
     (e,) = _episodes(tmp_path / "r.mcap")
     assert e.complete and e.td["contacts"].shape == (5, 0, 3) and e.td["no_command"].dtype == torch.int64
     assert_bit_exact(e.td, data)
+
+
+@pytest.mark.parametrize("batch", [[2, 0], [2, 3, 0], [0], [0, 3], [2, 0, 3]])
+def test_a_write_with_no_steps_is_a_no_op(tmp_path, batch):
+    from tensordict import TensorDict
+
+    with Recorder(tmp_path / "r.mcap") as rec:
+        rec.write(TensorDict({"x": torch.zeros(*batch, 2)}, batch))
+        rec.write(TensorDict({"x": torch.ones(3, 2)}, [3]))
+    (ep,) = iter_episodes(tmp_path / "r.mcap")
+    assert torch.equal(ep.td["x"], torch.ones(3, 2))

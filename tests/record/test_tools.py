@@ -110,3 +110,38 @@ def test_when_json_output_is_piped_into_head_expect_no_broken_pipe_traceback(tmp
     proc = subprocess.run(f"{sys.executable} {ROOT / 'tools' / 'mcap_info.py'} --json {tmp_path} | head -c 10",
                           shell=True, capture_output=True, text=True, timeout=120)
     assert "BrokenPipeError" not in proc.stderr and "Traceback" not in proc.stderr, proc.stderr
+
+
+def test_a_recovered_file_reads_as_its_damaged_source(tmp_path):
+    # cuts and flipped bytes across the whole file: what recover writes must read back exactly as the source
+    # reads (a channel with no readable message kept, channels defined in a bad chunk taken from the summary)
+    import warnings
+
+    import torch
+
+    from tactrl.record import iter_episodes
+
+    def read(path):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            return [(e.episode, e.piece, {k: e.td[k] for k in e.td.keys(True, True)}) for e in iter_episodes(path)]
+
+    src = tmp_path / "src.mcap"
+    with Recorder(src, chunk_size=512) as rec:
+        rec.write(make_episodes(2, 20, seed=3))
+    raw, checked = src.read_bytes(), 0
+    for offset in range(0, len(raw), len(raw) // 40):
+        for damaged in (raw[:offset], raw[:offset] + bytes([raw[offset] ^ 0x10]) + raw[offset + 1:]):
+            (tmp_path / "in.mcap").write_bytes(damaged)
+            try:
+                want = read(tmp_path / "in.mcap")
+            except RecordingError:
+                continue
+            recover(tmp_path / "in.mcap", tmp_path / "out.mcap")
+            got = read(tmp_path / "out.mcap")
+            assert [g[:2] for g in got] == [w[:2] for w in want], offset
+            for (_, _, g), (_, _, w) in zip(got, want):
+                assert g.keys() == w.keys(), offset
+                assert all(torch.equal(g[k], w[k]) or (g[k].isnan() == w[k].isnan()).all() for k in g), offset
+            checked += 1
+    assert checked > 40
