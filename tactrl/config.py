@@ -7,6 +7,8 @@ value of the wrong type fails when the app starts, with Hydra naming the key. Re
 
 from __future__ import annotations
 
+import math
+
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -531,6 +533,41 @@ def _need(ok: bool, key: str, expected: str, got: Any) -> None:
         raise ConfigError(f"{key}: expected {expected}, got {got!r}")
 
 
+def instantiate_env(env_cfg: Any, key: str = "env", **kwargs: Any) -> Any:
+    """``hydra.utils.instantiate(env_cfg, **kwargs)``; a value the env's parameter classes refuse (their
+    ``__post_init__``, run as Hydra builds the config) becomes a :class:`ConfigError` naming the config key
+    (``env.world.episode_steps``) rather than the class field (``CableWorldParams.episode_steps``)."""
+    import re
+
+    from hydra.utils import instantiate
+
+    try:
+        return instantiate(env_cfg, _convert_="object", **kwargs)
+    except Exception as err:
+        cause = err
+        while cause.__cause__ is not None and not isinstance(cause, (ValueError, TypeError)):
+            cause = cause.__cause__
+        if not isinstance(cause, ValueError):
+            raise
+        message = str(cause)
+        for cls, fld in re.findall(r"\b([A-Z]\w*Params)\.(\w+)", message):
+            node = next((f"{key}.{k}" for k, v in env_cfg.items() if hasattr(v, "keys") and fld in v), key)
+            message = message.replace(f"{cls}.{fld}", f"{node}.{fld}")
+        raise ConfigError(message if message.startswith(key) else f"{key}: {message}") from err
+
+
+def _port_free(host: str, port: int) -> bool:
+    """Whether a TCP server could listen on ``host:port`` now (checked at start; bound and released at once)."""
+    import socket
+
+    try:
+        with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as sock:
+            sock.bind((host, port))
+    except OSError:
+        return False
+    return True
+
+
 def validate_recorder(rc: Any, key_shapes: dict[str, tuple[int, ...]] | None = None, prefix: str = "recorder") -> None:
     """Check a :class:`RecorderConfig` at start; ``key_shapes`` (``"a/b"`` -> per-step shape) lets multirate axes
     be checked against the recorded keys' ranks."""
@@ -541,10 +578,20 @@ def validate_recorder(rc: Any, key_shapes: dict[str, tuple[int, ...]] | None = N
     _need(rc.compression in ("zstd", "lz4", "none"), f"{prefix}.compression", "zstd, lz4 or none", rc.compression)
     _need(float(rc.flush_s) >= 0, f"{prefix}.flush_s", "seconds >= 0", rc.flush_s)
     _need(0 <= int(rc.live_port) <= 65535, f"{prefix}.live_port", "a TCP port in 0..65535", rc.live_port)
+    if rc.get("live") and int(rc.live_port):
+        _need(_port_free(str(rc.live_host), int(rc.live_port)), f"{prefix}.live_port",
+              f"a port free on {rc.live_host} for the live view (another program serves on it; 0 picks a free one)",
+              rc.live_port)
     for k, v in dict(rc.multirate or {}).items():
         where = f"{prefix}.multirate.{k}"
-        _need(hasattr(v, "get") and "axis" in v and "rate_hz" in v, where, "{axis: int, rate_hz: float}", v)
-        _need(float(v["rate_hz"]) > 0, f"{where}.rate_hz", "a rate > 0 (Hz)", v["rate_hz"])
+        _need(hasattr(v, "get") and "axis" in v and "rate_hz" in v and set(v) <= {"axis", "rate_hz", "align"}, where,
+              "{axis: int, rate_hz: float[, align: end|start]}", v)
+        _need(isinstance(v["axis"], int) and not isinstance(v["axis"], bool), f"{where}.axis", "an integer axis",
+              v["axis"])
+        rate = v["rate_hz"]
+        _need(isinstance(rate, (int, float)) and not isinstance(rate, bool) and rate > 0 and math.isfinite(rate),
+              f"{where}.rate_hz", "a rate > 0 (Hz)", rate)
+        _need(v.get("align", "end") in ("end", "start"), f"{where}.align", "'end' or 'start'", v.get("align"))
         shape = (key_shapes or {}).get(str(k).strip("/"))
         if key_shapes is not None:
             _need(shape is not None, where, f"a recorded key (one of {sorted(key_shapes)})", k)

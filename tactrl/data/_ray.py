@@ -27,6 +27,7 @@ from tensordict import TensorDictBase
 from torchrl.data import ReplayBuffer
 from torchrl.envs import EnvBase, Transform, TransformedEnv
 
+from ..config import ConfigError
 from ..envs import episode_seed
 from ._buffers import TRAJ_KEY
 from ._collect import BatchHook, CollectStats, consume_batches
@@ -41,15 +42,15 @@ def check_collect_backend(cfg: DictConfig) -> str:
     c = cfg.collect
     backend = str(c.get("backend", "local"))
     if backend not in BACKENDS:
-        raise ValueError(f"collect.backend must be one of {list(BACKENDS)}, got {backend!r}")
+        raise ConfigError(f"collect.backend must be one of {list(BACKENDS)}, got {backend!r}")
     target = str(cfg.env.get("_target_", ""))
     if target.startswith("tactrl.hardware") and int(c.num_envs) > 1:
-        raise ValueError(f"collect.num_envs={c.num_envs} with env={target}: one robot runs one env "
-                         "(collect.num_envs=1)")
+        raise ConfigError(f"collect.num_envs={c.num_envs} with env={target}: one robot runs one env "
+                          "(collect.num_envs=1)")
     if backend == "ray":
         cpus = float(c.ray.num_cpus_per_worker)
         if not cpus > 0:
-            raise ValueError(f"collect.ray.num_cpus_per_worker must be > 0, got {cpus}")
+            raise ConfigError(f"collect.ray.num_cpus_per_worker must be > 0, got {cpus}")
         require_ray()
     return backend
 
@@ -128,7 +129,7 @@ def collect_episodes_ray(
     from torchrl.collectors.distributed import RayCollector
 
     if workers < 1:
-        raise ValueError(f"collect.num_envs (Ray workers) must be >= 1, got {workers}")
+        raise ConfigError(f"collect.num_envs (Ray workers) must be >= 1, got {workers}")
     stats = CollectStats() if done is None else CollectStats(done.pairs, done.episodes, done.sim_seconds,
                                                              done.wall_seconds, list(done.batches))
     if stats.episodes >= episodes:

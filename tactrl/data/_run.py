@@ -38,12 +38,12 @@ def make_env_factory(env_cfg: DictConfig, num_envs: int = 1, parallel: bool = Tr
 def collect_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     """Run the collect recipe in ``run_dir``; returns (and writes) ``summary.json``. Every config value is
     checked first (:class:`tactrl.config.ConfigError` naming the key), before the run folder gets content."""
-    from ..config import validate_collect
+    from ..config import instantiate_env, validate_collect
 
     c = cfg.collect
     validate_collect(cfg)
     backend = check_collect_backend(cfg)
-    probe = instantiate(cfg.env, _convert_="object")
+    probe = instantiate_env(cfg.env)
     episode_steps = int(probe.world.episode_steps)
     step_s = float(probe.world.step_s)
     params = probe.params_dict() if hasattr(probe, "params_dict") else {}
@@ -148,8 +148,8 @@ def _open_buffer(run: RunDir, cfg: DictConfig, episode_steps: int, step_s: float
     if buffer.storage.max_size != capacity:
         raise ValueError(f"{path} was made for {buffer.storage.max_size} rows; resume with the same "
                          f"collect.rollouts and env.world.episode_steps (now {capacity} rows)")
-    rounds = len(buffer) // (episode_steps * n_envs)
-    episodes = min(rounds * n_envs, int(c.rollouts))
+    rounds = len(buffer) // (episode_steps * n_envs)  # a last round may be short (rollouts % num_envs): a full
+    episodes = int(c.rollouts) if len(buffer) >= capacity else min(rounds * n_envs, int(c.rollouts))  # buffer is done
     buffer = load_sequence_buffer(path, slice_len=int(c.slice_len), length=episodes * episode_steps)
     wall = float(ckpt["wall_seconds"]) if ckpt is not None else 0.0
     log.info("resuming %s: %d of %d episodes already collected", run.root, episodes, int(c.rollouts))

@@ -27,7 +27,7 @@ from ._page_task import FINGERS, JOINTS, page_frame, page_specs
 from ._page_world import PageWorldParams, page_flip_mjcf, page_flip_scene
 from ._seeding import RESET_SEED_KEY, EpisodeSeeder
 from ._task import Frame, frame_buffers, nest, observation_leaves, step_output, write_frame
-from ._validation import check_action, coerce_params
+from ._validation import check_action, coerce_params, floating_array
 
 log = logging.getLogger(__name__)
 
@@ -415,7 +415,7 @@ class PageFlipEnv(MjEnvCommon, EnvBase):
 
         Returns: a TensorDict ``[T']`` (T' <= T) with the keys of a step-by-step rollout.
         """
-        raw = targets.detach().cpu().numpy() if isinstance(targets, torch.Tensor) else np.asarray(targets)
+        raw = floating_array(targets, "targets")  # as step refuses a bool or integer action
         if raw.ndim != 2 or raw.shape[1] != 3 or raw.shape[0] < 1:
             raise ValueError(f"'targets' must have shape [T, 3] with T >= 1, got {list(raw.shape)}")
         actions = raw.astype(np.float32)

@@ -12,17 +12,24 @@ import torch
 P = TypeVar("P")
 
 
+def floating_array(value: Any, key: str = "action") -> np.ndarray:
+    """A floating-point tensor or array (bfloat16 included) as a float64 array; a bool, integer or complex one
+    (which a cast would turn into 1.0 m/s or a rounded target) is a ``ValueError`` naming ``key`` and its dtype."""
+    is_tensor = isinstance(value, torch.Tensor)
+    arr = value if is_tensor else np.asarray(value)
+    floating = value.dtype.is_floating_point if is_tensor else np.issubdtype(arr.dtype, np.floating)
+    if not floating:
+        raise ValueError(f"{key!r} must be a floating-point tensor, got dtype {arr.dtype} (shape {list(arr.shape)})")
+    return value.detach().cpu().to(torch.float64).numpy() if is_tensor else arr.astype(np.float64)
+
+
 def check_action(value: Any, shape: tuple[int, ...], key: str = "action") -> np.ndarray:
     """Return ``value`` (floating point) as a float64 array of ``shape``; ``ValueError`` naming ``key`` otherwise."""
     if value is None:
         raise ValueError(f"missing {key!r} in the input tensordict (expected shape {list(shape)})")
-    arr = value.detach().cpu().numpy() if isinstance(value, torch.Tensor) else np.asarray(value)
-    if not np.issubdtype(arr.dtype, np.floating):  # a bool or integer action would be cast silently
-        dtype = value.dtype if isinstance(value, torch.Tensor) else arr.dtype
-        raise ValueError(f"{key!r} must be a floating-point tensor, got dtype {dtype} (shape {list(arr.shape)})")
+    arr = floating_array(value, key)
     if tuple(arr.shape) != tuple(shape):
         raise ValueError(f"{key!r} must have shape {list(shape)}, got {list(arr.shape)}")
-    arr = arr.astype(np.float64)
     if not np.isfinite(arr).all():
         raise ValueError(f"{key!r} must be finite, got {arr.tolist()} (shape {list(shape)})")
     return arr

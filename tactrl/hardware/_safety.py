@@ -145,6 +145,8 @@ class SafetyLayer:
 
     # ------------------------------------------------------------------ filter
     def check_finite(self, command) -> np.ndarray:
+        if getattr(getattr(command, "dtype", None), "is_floating_point", False):  # a torch float, bfloat16 too
+            command = command.detach().cpu().double()
         raw = np.asarray(command.detach().cpu().numpy() if hasattr(command, "detach") else command)
         hold = "zero velocity" if self.mode == "velocity" else "the last safe target"
         if not np.issubdtype(raw.dtype, np.floating):  # a bool / integer action would be cast silently (True -> 1)

@@ -18,6 +18,7 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import logging
+import operator
 import os
 import signal
 import subprocess
@@ -72,9 +73,9 @@ class MultiRate:
         """A :class:`MultiRate`, a ``{"axis", "rate_hz"[, "align"]}`` mapping or an ``(axis, rate_hz)`` pair."""
         if isinstance(v, MultiRate):
             return v
-        if isinstance(v, Mapping):
-            return cls(int(v["axis"]), float(v["rate_hz"]), str(v.get("align", "end")))
-        return cls(int(v[0]), float(v[1]))
+        if isinstance(v, Mapping):  # operator.index: an axis of 1.7 is refused, not truncated
+            return cls(operator.index(v["axis"]), float(v["rate_hz"]), str(v.get("align", "end")))
+        return cls(operator.index(v[0]), float(v[1]))
 
 
 @dataclass

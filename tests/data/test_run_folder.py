@@ -62,6 +62,32 @@ def test_when_a_config_value_is_out_of_range_expect_config_error_naming_the_key_
     assert list(tmp_path.iterdir()) == []
 
 
+@pytest.mark.parametrize("override,key", [
+    ("+recorder.multirate.observation={axis: 0, rate_hz: 10, align: middle}", "recorder.multirate.observation.align"),
+    ("+recorder.multirate.observation={axis: 0.7, rate_hz: 10}", "recorder.multirate.observation.axis"),
+    ("+recorder.multirate.observation={axis: 0, rate_hz: abc}", "recorder.multirate.observation.rate_hz"),
+    ("collect.backend=foo", "collect.backend"), ("env.world.episode_steps=0", "env.world.episode_steps"),
+])
+def test_when_a_multirate_backend_or_env_value_is_bad_expect_config_error_naming_the_key_and_no_run_content(
+        tmp_path, override, key):
+    with pytest.raises(ConfigError, match=rf"^{key}[: ]") as err:
+        collect_run(cfg(override), tmp_path)
+    assert "\n" not in str(err.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_when_the_live_port_is_taken_expect_config_error_naming_it_and_no_run_content(tmp_path):
+    import socket
+
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        with pytest.raises(ConfigError, match=rf"^recorder.live_port: expected a port free .* got {port}$"):
+            collect_run(cfg("recorder.live=true", f"recorder.live_port={port}"), tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_when_the_recipe_gets_an_out_of_range_value_expect_one_line_and_no_partial_run_folder(tmp_path):
     run = tmp_path / "run"
     proc = subprocess.run([sys.executable, str(ROOT / "recipes" / "collect.py"), "collect.rollouts=-1",
@@ -106,11 +132,13 @@ def test_when_a_run_is_resumed_expect_recordings_and_buffer_to_read_as_an_uninte
         assert torch.equal(got[k], want[k]), k
 
 
-def test_when_resume_is_asked_of_a_finished_run_expect_its_recording_untouched(tmp_path):
-    collect_run(cfg(), tmp_path)
+@pytest.mark.parametrize("envs", [[], ["collect.num_envs=2", "collect.parallel=false"]], ids=["1_env", "2_envs"])
+def test_when_resume_is_asked_of_a_finished_run_expect_its_recording_untouched(tmp_path, envs):
+    # 3 rollouts on 2 envs: the last round is short, and the run is still finished
+    collect_run(cfg(*envs), tmp_path)
     before = _tree(tmp_path / "recordings")
-    summary = collect_run(cfg("resume=true"), tmp_path)
-    assert summary["episodes"] == 3 and _tree(tmp_path / "recordings") == before
+    summary = collect_run(cfg("resume=true", *envs), tmp_path)
+    assert summary["episodes"] == 3 and summary["resumed_from_episode"] == 3 and _tree(tmp_path / "recordings") == before
     assert json.loads((tmp_path / "summary.json").read_text())["pairs"] == 60
 
 

@@ -85,6 +85,17 @@ def test_when_command_is_bool_or_integer_expect_typed_error_naming_the_dtype_and
     assert np.array_equal(layer.hold(), np.zeros(2))
 
 
+@pytest.mark.parametrize("dtype", [torch.bfloat16, torch.float16])
+def test_when_command_is_a_narrow_float_expect_it_filtered_like_float32(dtype):
+    layer = cable_layer()
+    layer.reset(np.array([0.25, 0.0]))
+    out = layer.filter(torch.tensor([0.03, 0.0], dtype=dtype), np.array([0.25, 0.0]))
+    want = cable_layer()
+    want.reset(np.array([0.25, 0.0]))
+    expect = want.filter(torch.tensor([0.03, 0.0], dtype=dtype).double().numpy(), np.array([0.25, 0.0]))
+    assert np.array_equal(out.command, expect.command)
+
+
 def test_when_position_target_is_nan_expect_the_last_safe_target_held():
     layer = SafetyLayer.for_page(PageLimits(), step_s=0.01)
     q0 = np.array([1.0, -0.5, 0.3])
