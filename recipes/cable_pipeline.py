@@ -10,26 +10,19 @@ Afterwards open <run>/mpc/plots/latent_plans.png (fig. 3.12), <run>/mpc/plots/pl
 
 from __future__ import annotations
 
-import sys
-
 import hydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from tactrl.config import ConfigError, register_configs
+from tactrl.config import register_configs
 from tactrl.data import cable_pipeline_run
-from tactrl.planning import PlannerConfigError
+from tactrl.recipe import run_job
 
 register_configs()
 
 
 @hydra.main(config_path="../conf", config_name="cable_pipeline", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
-    try:
-        return cable_pipeline_run(cfg, HydraConfig.get().runtime.output_dir)
-    except (ConfigError, PlannerConfigError) as err:  # a value out of range: one line naming the key
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    return run_job(cable_pipeline_run, cfg)  # a bad value or input: one line naming the key or file, exit 2
 
 
 if __name__ == "__main__":

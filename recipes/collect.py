@@ -6,25 +6,19 @@
 
 from __future__ import annotations
 
-import sys
-
 import hydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
-from tactrl.config import ConfigError, register_configs
+from tactrl.config import register_configs
 from tactrl.data import collect_run
+from tactrl.recipe import run_job
 
 register_configs()
 
 
 @hydra.main(config_path="../conf", config_name="collect", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
-    try:
-        return collect_run(cfg, HydraConfig.get().runtime.output_dir)
-    except ConfigError as err:  # a value out of range: one line naming the key, no traceback
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    return run_job(collect_run, cfg)  # a bad value or input: one line naming the key or file, exit 2
 
 
 if __name__ == "__main__":

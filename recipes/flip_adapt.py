@@ -9,18 +9,18 @@
 from __future__ import annotations
 
 import hydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from tactrl.config import register_configs
 from tactrl.learning import flip_adapt_run
+from tactrl.recipe import run_job
 
 register_configs()
 
 
 @hydra.main(config_path="../conf", config_name="flip_adapt", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
-    return flip_adapt_run(cfg, HydraConfig.get().runtime.output_dir)
+    return run_job(flip_adapt_run, cfg)  # a bad value or input: one line naming the key or file, exit 2
 
 
 if __name__ == "__main__":

@@ -7,26 +7,19 @@
 
 from __future__ import annotations
 
-import sys
-
 import hydra
-from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig
 
 from tactrl.config import register_configs
-from tactrl.models import ModelError
 from tactrl.data import train_world_model_run
+from tactrl.recipe import run_job
 
 register_configs()
 
 
 @hydra.main(config_path="../conf", config_name="train_world_model", version_base="1.3")
 def main(cfg: DictConfig) -> dict:
-    try:
-        return train_world_model_run(cfg, HydraConfig.get().runtime.output_dir)
-    except (ModelError, FileExistsError) as err:  # bad config or data: one line naming the key, no traceback
-        print(f"error: {err}", file=sys.stderr)
-        sys.exit(2)
+    return run_job(train_world_model_run, cfg)  # a bad value or input: one line naming the key or file, exit 2
 
 
 if __name__ == "__main__":

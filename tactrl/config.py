@@ -599,6 +599,17 @@ def validate_recorder(rc: Any, key_shapes: dict[str, tuple[int, ...]] | None = N
                   f"an axis of the key's per-step shape {list(shape)} (-{len(shape)}..{len(shape) - 1})", v["axis"])
 
 
+def validate_threads(value: Any, key: str = "threads") -> int | None:
+    """``threads`` (torch's intra-op threads): null (torch's default) or an integer >= 1."""
+    ok = value is None or (isinstance(value, int) and not isinstance(value, bool) and value >= 1)
+    _need(ok, key, "null or a number of threads >= 1", value)
+    return value
+
+
+def validate_logger(kind: Any, key: str = "logger.kind") -> None:
+    _need(kind in ("csv", "tensorboard"), key, "'csv' or 'tensorboard'", kind)
+
+
 def validate_seed(cfg: Any, key: str = "seed") -> None:
     """The run's top-level ``seed``: an integer >= 0 (numpy's SeedSequence and torch take no negative seed)."""
     value = cfg.get(key) if hasattr(cfg, "get") else getattr(cfg, key)

@@ -19,7 +19,7 @@ from typing import Any, Callable
 from omegaconf import DictConfig, OmegaConf
 
 from ..config import ConfigError, validate_seed
-from ..runs import RunDir, atomic_write_json
+from ..runs import RunDir, atomic_write_json, guard_run_folder
 
 log = logging.getLogger(__name__)
 
@@ -71,6 +71,7 @@ def cable_pipeline_run(cfg: DictConfig, run_dir: str | Path,
     c = OmegaConf.to_container(cfg, resolve=True)
     validate_seed(c)
     run = RunDir(run_dir)
+    guard_run_folder(run.root, "cable_pipeline", {*STAGES, "checkpoints", "summary.json"}, [STATE_FILE], bool(c["resume"]))
     root = run.root.resolve()
     seed, resume = int(c["seed"]), bool(c["resume"])
     state_path = run.checkpoints / STATE_FILE

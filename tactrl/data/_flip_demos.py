@@ -31,7 +31,7 @@ from tensordict import TensorDictBase
 from tqdm.auto import tqdm
 
 from ..primitives import FAMILIES, DemoParams, Demonstration, TrajectoryPolicy, make_demonstrations
-from ..runs import RunDir
+from ..runs import RunDir, guard_run_folder
 from ..sensors import APICAL_TUFT, binder_displacement_mm
 
 log = logging.getLogger(__name__)
@@ -169,21 +169,21 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     """Run the flip-demos recipe in ``run_dir``; returns (and writes) ``summary.json``."""
     from ..viz import plot_binder_displacement, plot_tuft_traces
 
-    from ..config import validate_recorder, validate_seed
+    from ..config import ConfigError, validate_recorder, validate_seed
 
     validate_seed(cfg)
     if cfg.get("recorder") is not None:
         validate_recorder(cfg.recorder)
-    run = RunDir(run_dir)
     c = cfg.flip
-    pages = list(c.pages)
-    families = list(c.families)
-    unknown = sorted(set(families) - set(FAMILIES))
-    if unknown:
-        raise ValueError(f"flip.families: unknown {unknown}; expected some of {list(FAMILIES)}")
-    n = int(c.rollouts)
+    pages, families, n = list(c.pages), list(c.families), int(c.rollouts)
+    if not families or set(families) - set(FAMILIES):
+        raise ConfigError(f"flip.families: expected some of {list(FAMILIES)}, got {families}")
+    if not pages or set(pages) - {"small", "large"}:
+        raise ConfigError(f"flip.pages: expected some of ['small', 'large'], got {pages}")
     if n < 1:
-        raise ValueError(f"flip.rollouts must be >= 1, got {n}")
+        raise ConfigError(f"flip.rollouts: expected a number of rollouts >= 1, got {n}")
+    run = RunDir(run_dir)
+    guard_run_folder(run.root, "flip_demos", {"metrics", "plots", "recordings", "summary.json"})  # it never resumes
     demo_params = _demo_params(c.get("demos"))
     logger = run.logger(cfg.logger.kind)
     summary: dict[str, Any] = {"seed": int(cfg.seed), "rollouts": n, "pages": pages, "families": families,

@@ -41,9 +41,9 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.envs.utils import step_mdp
 from tqdm.auto import tqdm
 
-from ..config import ConfigError, validate_seed
+from ..config import ConfigError, instantiate_env, validate_logger, validate_recorder, validate_seed, validate_threads
 from ..planning import ClosedLoopParams as LoopParams
-from ..runs import RunDir, atomic_write_bytes
+from ..runs import RunDir, atomic_write_bytes, guard_run_folder
 
 log = logging.getLogger(__name__)
 
@@ -253,6 +253,10 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     start_time, cpu0 = time.perf_counter(), time.process_time()
     c = OmegaConf.to_container(cfg, resolve=True)
     validate_seed(c)
+    validate_threads(c.get("threads"))
+    validate_logger(c["logger"]["kind"])
+    if cfg.get("recorder") is not None:
+        validate_recorder(cfg.recorder)
     loop = LoopParams.from_mapping(c["loop"])
     planner_cfg = dict(c["planner"])
     modes = list(c.get("modes") or [planner_cfg["mode"]])
@@ -263,7 +267,11 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     if c.get("threads") is not None:
         torch.set_num_threads(int(c["threads"]))
     model, gp = load_planning_models(c["checkpoint"], c.get("latent_gp_run"))
-    probe = instantiate(cfg.env, _convert_="object")
+    probe = instantiate_env(cfg.env)
+    if not hasattr(probe, "workspace"):
+        probe.close()
+        raise ConfigError(f"env: expected an env with the cable task's (d, alpha) workspace, which the MPC plans in "
+                          f"(env=cable), got {cfg.env.get('_target_')}")
     world, workspace, params_dict = probe.world, probe.workspace, probe.params_dict()
     probe.close()
     check_run_mpc(c, model, gp, world, base)
@@ -272,6 +280,8 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
         raise _err(f"an episode needs up to {need} steps (3 positioning moves + the MPC's step cap), the env "
                           f"ends episodes after {world.episode_steps}", key="env.world.episode_steps")
     run = RunDir(run_dir)
+    guard_run_folder(run.root, "run_mpc", {"checkpoints", "metrics", "plots", "recordings", "summary.json"},
+                     [EPISODES_FILE], bool(c["resume"]))
     pairs = draw_pairs(workspace, loop.episodes, loop, int(c["seed"]))
     done_file = run.checkpoints / EPISODES_FILE
     results: dict[str, list[dict]] = {m: [] for m in modes}
@@ -287,8 +297,9 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     logger = run.logger(c["logger"]["kind"])
     from ._run import open_configured_recorder
 
-    recorder = open_configured_recorder(cfg.recorder, run.recordings, config=c, params=params_dict,
-                                        env=probe)
+    finished = all(len(results[m]) >= loop.episodes for m in modes)  # resumed when done: nothing to record
+    recorder = None if finished else open_configured_recorder(cfg.recorder, run.recordings, config=c,
+                                                              params=params_dict, env=probe)
     applied_key = _applied_action_key(model)
     total = len(modes) * loop.episodes
     bar = tqdm(total=total, initial=sum(len(v) for v in results.values()), desc="run_mpc", unit="episode",
@@ -332,7 +343,9 @@ def run_mpc_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     summary.update(seed=int(c["seed"]), checkpoint=str(Path(c["checkpoint"]).resolve()),
                    receding=base.receding, tolerance=loop.tolerance, max_iterations=loop.max_iterations,
                    wall_seconds=time.perf_counter() - start_time, cpu_seconds=time.process_time() - cpu0,
-                   recording=None if recorder is None else str(recorder.path))
+                   recording=str(recorder.path) if recorder is not None else  # resumed when done: the last one
+                   max(map(str, (run.root / "recordings").glob("*.mcap")), key=lambda f: Path(f).stat().st_mtime_ns,
+                       default=None))
     if c["plots"]["enabled"]:
         try:
             _plots(run, results[modes[0]], int(c["plots"]["episodes"]), modes[0])

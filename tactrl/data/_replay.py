@@ -17,7 +17,7 @@ from tensordict import TensorDict, TensorDictBase
 
 from ..envs import complete_recorded_cable_config
 from ..record import McapDataset, RecordingLossWarning, iter_episodes, read_meta, recording_files
-from ..runs import RunDir
+from ..runs import RunDir, guard_run_folder
 from ._buffers import TRAJ_KEY, save_buffer, sequence_buffer
 
 log = logging.getLogger(__name__)
@@ -31,8 +31,9 @@ def replay_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     """Run the replay recipe in ``run_dir``: (a) a replay buffer rebuilt from ``cfg.recordings``, (b) the
     recorded actions re-run in each recording's env (rebuilt from its embedded config) with the largest
     deviation from the recorded observations, (c) per-channel statistics. Writes ``summary.json``."""
+    files = recording_files(cfg.recordings)  # checked before the run folder is
     run = RunDir(run_dir)
-    files = recording_files(cfg.recordings)
+    guard_run_folder(run.root, "replay", {"buffer", "metrics", "plots", "summary.json"})  # it never resumes
     filters = dict(topics=None if cfg.topics is None else list(cfg.topics), start_s=cfg.start_s, end_s=cfg.end_s,
                    strict=bool(cfg.strict))
     summary: dict[str, Any] = {"recordings": [str(f) for f in files]}

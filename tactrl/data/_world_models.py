@@ -12,7 +12,9 @@ import io
 import json
 import logging
 import math
+import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -21,10 +23,11 @@ import torch
 from hydra.experimental.callback import Callback
 from omegaconf import DictConfig, OmegaConf
 
+from ..config import validate_threads
 from ..models import (EpisodeFrames, LatentSVGP, ModelError, build_world_model, evaluate_open_loop, fit_latent_gp,
                       fit_world_model, load_world_model, open_loop_rollout, resolve_noise_std, save_latent_gp,
                       save_world_model, state_hash)
-from ..runs import RunDir, atomic_write_bytes
+from ..runs import RunDir, atomic_write_bytes, guard_run_folder
 from ._buffers import load_sequence_buffer
 
 log = logging.getLogger(__name__)
@@ -157,8 +160,8 @@ def _model_kwargs(wm: dict) -> dict[str, Any]:
 
 
 def _set_threads(threads: int | None) -> None:
-    if threads is not None:
-        torch.set_num_threads(int(threads))
+    if validate_threads(threads) is not None:
+        torch.set_num_threads(threads)
 
 
 _OWN_ENTRIES = {".hydra", "checkpoints", "metrics", "plots", "summary.json", ERRORS_FILE}  # what a model run writes
@@ -166,23 +169,12 @@ _OWN_ENTRIES = {".hydra", "checkpoints", "metrics", "plots", "summary.json", ERR
 
 def _guard_fresh(run: RunDir, files: list[str], resume: bool) -> None:
     """Refuse a run folder this job would overwrite files in that it did not write (nothing is written yet):
-    apart from Hydra's ``.hydra/`` and ``*.log``, it must be empty -- or, with ``resume=true``, hold only what
-    a world-model run writes, with one of its training checkpoints ``files``. ``FileExistsError`` naming it."""
-    root = run.root
-    entries = sorted(p.name for p in root.iterdir() if p.name != ".hydra" and p.suffix != ".log")
-    if not entries:
-        return
-    ours = any((run.root / "checkpoints" / f).is_file() for f in files)
-    foreign = [e for e in entries if e not in _OWN_ENTRIES]
-    if ours and not foreign:
-        if not resume:
-            existing = [f for f in files if (root / "checkpoints" / f).is_file()]
-            raise FileExistsError(f"{root / 'checkpoints'} already holds {existing}: pass resume=true to continue "
-                                  "this run, or run in a new folder")
-        return
-    raise FileExistsError(f"{root} is not empty and not a world-model run folder to resume (it holds "
-                          f"{(foreign or entries)[:6]}): refusing to write into it (tactrl overwrites no file it "
-                          "did not write); choose a new hydra.run.dir")
+    :func:`~tactrl.runs.guard_run_folder`; one holding a training checkpoint ``files`` needs ``resume=true``."""
+    guard_run_folder(run.root, "world-model", _OWN_ENTRIES, files, resume)
+    existing = [f for f in files if (run.root / "checkpoints" / f).is_file()]
+    if existing and not resume:
+        raise FileExistsError(f"{run.root / 'checkpoints'} already holds {existing}: pass resume=true to continue "
+                              "this run, or run in a new folder")
 
 
 # ---- train_world_model --------------------------------------------------------------------------------------------
@@ -408,21 +400,29 @@ def world_model_plots(folder: Path, model, gp: LatentSVGP, val: EpisodeFrames, s
 
 
 # ---- compare_world_models ----------------------------------------------------------------------------------------
+def check_sweep_folder(sweep: str | Path) -> None:
+    """Refuse a sweep folder whose ``summary.json`` or figures compare_world_models would replace but did not
+    write (its summary holds ``validation``, ``per_seed`` and ``runs``): ``FileExistsError`` naming the file."""
+    sweep = Path(sweep)
+    try:
+        prev = json.loads((sweep / "summary.json").read_text()) if (sweep / "summary.json").is_file() else None
+    except (OSError, ValueError):
+        prev = {}
+    ours = isinstance(prev, dict) and {"validation", "per_seed", "runs"} <= set(prev)
+    figures = [p for p in (sweep / "plots").glob("*") if p.is_file()] if (sweep / "plots").is_dir() else []
+    if not ours and (prev is not None or figures):
+        raise FileExistsError(f"{sweep / 'summary.json' if prev is not None else figures[0]} was not written by "
+                              "compare_world_models: refusing to replace it; choose a new hydra.sweep.dir")
+
+
 def compare_world_model_runs(runs: list[Path], out_dir: str | Path) -> dict[str, Any]:
     """Pool the per-sequence errors of finished ``train_world_model`` runs by model over seeds; write fig. 3.11
     (``plots/fig3_11_open_loop_errors.png``), per-model learning curves over seeds and ``summary.json``."""
     from ..models import summarize_errors
     from ..viz import plot_training_curves, plot_open_loop_boxes
 
+    check_sweep_folder(out_dir)
     out = RunDir(out_dir)
-    if (out.root / "summary.json").is_file():
-        try:
-            prev = json.loads((out.root / "summary.json").read_text())
-        except (OSError, ValueError):
-            prev = None
-        if not (isinstance(prev, dict) and {"validation", "per_seed", "runs"} <= set(prev)):
-            raise FileExistsError(f"{out.root / 'summary.json'} was not written by compare_world_models: refusing "
-                                  "to replace it; choose a new hydra.sweep.dir")
     pooled: dict[str, dict[int, list]] = {}
     hold: dict[str, dict[int, list]] = {}
     per_seed: dict[str, dict[str, Any]] = {}
@@ -473,9 +473,22 @@ def compare_world_model_runs(runs: list[Path], out_dir: str | Path) -> dict[str,
 class CompareWorldModels(Callback):
     """Hydra callback: after a ``train_world_model`` multirun, pool its jobs into fig. 3.11 in the sweep folder."""
 
+    @staticmethod
+    def _or_exit(fn: Callable[..., Any], *args: Any) -> Any:
+        """``fn(*args)``; a refusal ends the sweep with one line and exit 2 (Hydra turns a callback's exception
+        into a warning and exit 0; ``SystemExit`` it lets through)."""
+        try:
+            return fn(*args)
+        except (FileExistsError, ModelError) as err:
+            print(f"error: {err}", file=sys.stderr)
+            sys.exit(2)
+
+    def on_multirun_start(self, config: DictConfig, **kwargs: Any) -> None:
+        self._or_exit(check_sweep_folder, config.hydra.sweep.dir)  # before any job trains
+
     def on_multirun_end(self, config: DictConfig, **kwargs: Any) -> None:
         sweep = Path(config.hydra.sweep.dir)
         runs = [p for p in sweep.iterdir() if p.is_dir() and (p / ".hydra").is_dir()]
-        summary = compare_world_model_runs(runs, sweep)
+        summary = self._or_exit(compare_world_model_runs, runs, sweep)
         log.info("compare_world_models: %s -> %s", {k: {w: round(v["median"], 4) for w, v in d.items()}
                                                     for k, d in summary["validation"].items()}, sweep)

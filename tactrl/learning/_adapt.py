@@ -38,10 +38,10 @@ from omegaconf import DictConfig
 from ..primitives import (DMP, CoupledDMPPolicy, CouplingParams, DemoParams, NominalTraces,
                           PerceptualCoupling, TrajectoryPolicy, cartesian_goal, make_demonstrations)
 from ..rewards import REPRESENTATIONS, fit_representation, trace_reward, tuft_features
-from ..runs import RunDir
-from ._common import (EVAL_STREAM, FLIPPED_DEG, LEARNING_STREAM, STUDY_STREAM, check_choice, check_positive_int,
-                      config_dataclass, make_search, open_recorder, rollout_seed, rollout_budget, search_fingerprint,
-                      summarise_episodes)
+from ..runs import RunDir, guard_run_folder
+from ._common import (EVAL_STREAM, FLIPPED_DEG, LEARNING_STREAM, STUDY_STREAM, check_budget, check_choice,
+                      check_positive_int, config_dataclass, make_search, open_recorder, rollout_seed, rollout_budget,
+                      search_fingerprint, summarise_episodes)
 from ._episodes import Episode, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, Schedule
@@ -236,6 +236,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
 
     validate_seed(cfg, "seed")
     run = RunDir(run_dir)
+    guard_run_folder(run.root, "flip_adapt", {"checkpoints", "metrics", "plots", "recordings", "summary.json", "skill.json", "traces"}, ["search.pt"], bool(cfg.resume))
     a, lc = cfg.adapt, cfg.learning
     rep_name = check_choice(str(cfg.representation), REPRESENTATIONS, "representation")
     goal_mode = check_choice(str(cfg.goal), GOALS, "goal")
@@ -257,6 +258,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
             raise LearningError(f"reference={cfg.reference} is a {reference.page}-page nominal; page is {page}",
                                 "reference")
     total = rollout_budget(lc.rollouts, PAPER_UPDATES[goal_mode])
+    check_budget(total, cfg.search)
     if int(lc.workers) != 1:
         raise LearningError("learning.workers: coupled rollouts are closed loop (each step needs the touch felt "
                             "now) and run in this process; use 1", "learning.workers")

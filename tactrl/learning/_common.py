@@ -47,6 +47,15 @@ def rollout_budget(rollouts: int | None, paper_updates: int, key: str = "learnin
     return int(rollouts)
 
 
+def check_budget(total: int, search: Any, key: str = "learning.rollouts") -> None:
+    """A budget below the search's first batch (MORE's ``initial_pool``, CMA-ES's ``popsize``) learns nothing."""
+    for name in ("initial_pool", "popsize"):
+        first = search.get(name) if hasattr(search, "get") else None
+        if first is not None and total < int(first):
+            raise LearningError(f"{key}: expected at least search.{name}={first} rollouts (the first update needs "
+                                f"them; fewer learn nothing), got {total}", key)
+
+
 def weight_responses(dmp: DMP, steps: int, step_s: float) -> np.ndarray:
     """Peak joint excursion (rad) per unit of each weight ``[J, N]``: the DMP is linear in its weights, so the
     trajectory moves by w * Y_ji(t) when weight (j, i) moves by w; this is max_t |Y_ji(t)|."""

@@ -28,10 +28,10 @@ from omegaconf import DictConfig, OmegaConf
 from ..envs import PageFlipRolloutPool
 from ..primitives import DMP, DMPParams, DMPPolicy, DemoParams, make_demonstrations
 from ..rewards import FeatureMoments, NominalRewardWeights, nominal_reward, tared_features
-from ..runs import RunDir
-from ._common import (EVAL_STREAM, FLIPPED_DEG, LEARNING_STREAM, check_choice, check_positive_int, config_dataclass,
-                      exploration_cov, make_search, open_recorder, rollout_seed, rollout_budget, search_fingerprint,
-                      summarise_episodes)
+from ..runs import RunDir, guard_run_folder
+from ._common import (EVAL_STREAM, FLIPPED_DEG, LEARNING_STREAM, check_budget, check_choice, check_positive_int,
+                      config_dataclass, exploration_cov, make_search, open_recorder, rollout_seed, rollout_budget,
+                      search_fingerprint, summarise_episodes)
 from ._episodes import Episode, episode_from_rollout, run_episode
 from ._errors import LearningError
 from ._loop import EpisodicSearch, Schedule
@@ -139,10 +139,12 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     validate_seed(cfg, "seed")
     validate_seed(cfg, "sensor_seed")
     run = RunDir(run_dir)
+    guard_run_folder(run.root, "flip_nominal", {"checkpoints", "metrics", "plots", "recordings", "summary.json", "skill.json", "traces"}, ["search.pt"], bool(cfg.resume))
     page = check_choice(str(cfg.page), PAGES, "page")
     check_choice(str(cfg.demo.family), ("semi_circular", "warping", "aggressive"), "demo.family")
     lc = cfg.learning
     total = rollout_budget(lc.rollouts, PAPER_UPDATES[page])
+    check_budget(total, cfg.search)
     for key in ("eval_rollouts", "batch", "workers"):
         check_positive_int(lc[key], f"learning.{key}")
     weights = reward_weights(cfg, page)

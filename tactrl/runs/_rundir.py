@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -38,6 +39,28 @@ def _jsonable(x: Any) -> Any:
     if isinstance(x, Path):
         return str(x)
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
+
+
+def guard_run_folder(root: str | Path, kind: str, own: Iterable[str], checkpoints: Iterable[str] = (),
+                     resume: bool = False) -> None:
+    """Refuse, before a run writes anything, a folder it could overwrite files in that tactrl did not write.
+
+    Apart from Hydra's ``.hydra/``, ``*.log`` and empty folders, ``root`` must be empty, or hold only the
+    entries a ``kind`` run writes (``own``) and be one to continue: one of its ``checkpoints``
+    (``checkpoints/<name>``) is there, or ``resume`` is asked for a run that wrote no ``summary.json`` yet.
+    ``FileExistsError`` naming the folder and what it holds otherwise."""
+    root = Path(root)
+    entries = sorted(p.name for p in root.iterdir() if p.name != ".hydra" and p.suffix != ".log" and
+                     (p.is_file() or any(q.is_file() for q in p.rglob("*")))) if root.is_dir() else []
+    if not entries:
+        return
+    foreign, checkpoints = [e for e in entries if e not in set(own)], list(checkpoints)
+    ours = any((root / "checkpoints" / f).is_file() for f in checkpoints) or (resume and "summary.json" not in entries)
+    if foreign or not ours:
+        what = " to continue" if checkpoints else " (it does not resume: each run needs a folder of its own)"
+        raise FileExistsError(f"{root} is not empty and not a {kind} run folder{what} (it holds "
+                              f"{(foreign or entries)[:6]}): refusing to write into it (tactrl overwrites no file it "
+                              "did not write); choose a new hydra.run.dir")
 
 
 class RunDir:
@@ -77,10 +100,13 @@ class RunDir:
             from torchrl.record.loggers.csv import CSVLogger
 
             return CSVLogger(exp_name="metrics", log_dir=str(self.root))
+        from ..config import ConfigError  # here: the config module sits above this room
+
         if kind == "tensorboard":
-            try:
+            try:  # torchrl imports its logger without tensorboard and fails when it is made
                 from torchrl.record.loggers.tensorboard import TensorboardLogger
-            except ImportError as err:  # pragma: no cover - optional
-                raise ImportError("logger=tensorboard needs `pip install tensorboard`") from err
-            return TensorboardLogger(exp_name="metrics", log_dir=str(self.root))
-        raise ValueError(f"logger.kind must be 'csv' or 'tensorboard', got {kind!r}")
+
+                return TensorboardLogger(exp_name="metrics", log_dir=str(self.root))
+            except ImportError as err:
+                raise ConfigError("logger.kind: tensorboard needs `pip install tensorboard`") from err
+        raise ConfigError(f"logger.kind: expected 'csv' or 'tensorboard', got {kind!r}")

@@ -154,6 +154,7 @@ def test_when_a_choice_is_misspelt_expect_the_cli_to_name_it(recipe, tmp_path):
     ("learning.eval_rollouts=0", "learning.eval_rollouts"),
     ("learning.batch=0", "learning.batch"),
     ("learning.rollouts=0", "learning.rollouts"),
+    ("learning.rollouts=2", "learning.rollouts"),  # below search.initial_pool=3: no update would ever happen
     ("learning.exploration_rad=[0.01,0.0,0.01]", "learning.exploration_rad"),
     ("seed=-1", "seed"),
     ("sensor_seed=-2", "sensor_seed"),
