@@ -137,9 +137,12 @@ class MORE(SearchBase):
         self._history: list[dict[str, Any]] = []
 
     def _set_chol(self, chol: np.ndarray) -> None:
-        """The state is (μ, L); Σ = LLᵀ is derived, so samples and resumes depend on L alone."""
-        self._chol = chol
-        cov = chol @ chol.T
+        """The state is (μ, L); Σ = LLᵀ is derived, so samples and resumes depend on L alone. L is kept
+        C-contiguous whatever its source (the QR update yields a Fortran-ordered transpose, a checkpoint's
+        copy is C-ordered): numpy's BLAS sums ``L @ x`` in a layout-dependent order, so a resumed search
+        would otherwise drift from an uninterrupted one by an ulp per update, amplified by later ones."""
+        self._chol = np.ascontiguousarray(chol)
+        cov = self._chol @ self._chol.T
         self._cov = 0.5 * (cov + cov.T)
 
     # ---- distribution -------------------------------------------------------------------------

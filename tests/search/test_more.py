@@ -239,3 +239,27 @@ def test_when_seed_is_none_expect_a_fresh_stream_and_a_resume_that_continues_the
     np.testing.assert_array_equal(resumed.ask(4), a.ask(4))
     with pytest.raises(SearchError, match=r"config\.seed"):  # a named seed must match
         MORE(np.zeros(3), np.eye(3), seed=0).load_state_dict(state)
+
+
+@pytest.mark.parametrize("stop", [6, 8, 10])
+def test_resume_after_an_update_is_bit_identical_at_thirty_dims(stop):
+    # the update's Cholesky factor comes out of QR Fortran-ordered and a checkpoint's copy is C-ordered: numpy's
+    # BLAS sums L @ x in a layout-dependent order at this size, which a resume must not see (flip_nominal's 30 weights)
+    reward, _ = _ellipsoid(30, seed=3)
+    kw = dict(initial_pool=6, samples_per_update=2, pool_size=6, seed=0)
+    cov0 = np.diag(np.logspace(-2, 2, 30))
+    full = MORE(np.zeros(30), cov0, **kw)
+    part = MORE(np.zeros(30), cov0, **kw)
+    while full.n_told < 16:
+        x = full.ask()
+        full.tell(x, reward(x))
+        if part.n_told < 16:
+            if part.n_told == stop:
+                blob = pickle.dumps(part.state_dict())
+                part = MORE(np.zeros(30), cov0, **kw)
+                part.load_state_dict(pickle.loads(blob))
+            y = part.ask()
+            np.testing.assert_array_equal(x, y)
+            part.tell(y, reward(y))
+    np.testing.assert_array_equal(full.mean, part.mean)
+    np.testing.assert_array_equal(full.cov, part.cov)
