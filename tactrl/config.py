@@ -8,6 +8,7 @@ value of the wrong type fails when the app starts, with Hydra naming the key. Re
 from __future__ import annotations
 
 import math
+import os
 
 from dataclasses import dataclass, field
 from typing import Any
@@ -16,7 +17,7 @@ from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING
 
 from .envs import CableWorldParams, PageWorldParams
-from .hardware import CableLimits, HardwareCableParams, HardwarePageParams, PageLimits
+from .hardware import CableLimits, HardwareCableParams, HardwareError, HardwarePageParams, PageLimits
 from .primitives import FAMILIES, DemoParams
 from .sensors import BioTacParams, GelSightParams
 
@@ -547,6 +548,8 @@ def instantiate_env(env_cfg: Any, key: str = "env", **kwargs: Any) -> Any:
         cause = err
         while cause.__cause__ is not None and not isinstance(cause, (ValueError, TypeError)):
             cause = cause.__cause__
+        if isinstance(cause, HardwareError) and not isinstance(cause, ValueError):  # e.g. no robot answers
+            raise cause from None
         if not isinstance(cause, ValueError):
             raise
         message = str(cause)
@@ -562,7 +565,10 @@ def _port_free(host: str, port: int) -> bool:
 
     try:
         with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET, socket.SOCK_STREAM) as sock:
+            if os.name == "posix":  # as the live view's server binds: a port in TIME_WAIT is free to it
+                sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
             sock.bind((host, port))
+            sock.listen()
     except OSError:
         return False
     return True

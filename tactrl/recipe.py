@@ -14,8 +14,10 @@ from hydra.core.hydra_config import HydraConfig
 
 
 def user_errors() -> tuple[type[BaseException], ...]:
-    """What a user's config or input can cause (each names its key, file or field), as opposed to a bug."""
+    """What a user's config, input or robot can cause (each names its key, file, field or device), as opposed to
+    a bug."""
     from .config import ConfigError
+    from .hardware import HardwareError
     from .learning import LearningError
     from .models import ModelError
     from .planning import PlannerConfigError
@@ -25,7 +27,7 @@ def user_errors() -> tuple[type[BaseException], ...]:
     from .search import SearchError
 
     return (ConfigError, PlannerConfigError, ModelError, LearningError, PrimitiveError, RecordingError, RewardError,
-            SearchError, FileExistsError, FileNotFoundError, NotADirectoryError, IsADirectoryError)
+            SearchError, HardwareError, FileExistsError, FileNotFoundError, NotADirectoryError, IsADirectoryError)
 
 
 def run_job(job: Callable[[Any, str | Path], dict], cfg: Any) -> dict:

@@ -25,11 +25,11 @@ from typing import Any
 
 import numpy as np
 import torch
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDictBase
 from tqdm.auto import tqdm
 
+from ..config import ConfigError
 from ..primitives import FAMILIES, DemoParams, Demonstration, TrajectoryPolicy, make_demonstrations
 from ..runs import RunDir, guard_run_folder
 from ..sensors import APICAL_TUFT, binder_displacement_mm
@@ -133,7 +133,7 @@ def check_ground_truth(env, page: str) -> None:
     have = set(env.observation_spec.keys(True, True))
     missing = [k for k in GROUND_TRUTH_KEYS if k not in have]
     if missing:
-        raise ValueError(f"flip_demos measures the binder and the page from ground truth: env "
+        raise ConfigError(f"env: flip_demos measures the binder and the page from ground truth: env "
                          f"{type(env).__name__} (page {page!r}) lacks {missing}; on a robot a driver must provide "
                          f"them (RobotDriver.state_keys, e.g. motion capture)")
 
@@ -162,14 +162,17 @@ def _demo_params(cfg: DictConfig | dict | None) -> DemoParams:
     if cfg is None:
         return DemoParams()
     d = OmegaConf.to_container(cfg, resolve=True) if isinstance(cfg, DictConfig) else dict(cfg)
-    return DemoParams(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+    try:
+        return DemoParams(**{k: (tuple(v) if isinstance(v, list) else v) for k, v in d.items()})
+    except (TypeError, ValueError) as err:  # an unknown or out-of-range field: name the key
+        raise ConfigError(f"flip.demos: {str(err).replace('DemoParams.', 'flip.demos.')}") from err
 
 
 def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     """Run the flip-demos recipe in ``run_dir``; returns (and writes) ``summary.json``."""
     from ..viz import plot_binder_displacement, plot_tuft_traces
 
-    from ..config import ConfigError, validate_recorder, validate_seed
+    from ..config import instantiate_env, validate_recorder, validate_seed
 
     validate_seed(cfg)
     if cfg.get("recorder") is not None:
@@ -196,7 +199,7 @@ def flip_demos_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     try:
         for pi, page in enumerate(pages):
             env_seed = int(cfg.seed) + 1000 * pi
-            env = instantiate(cfg.env, page=page, seed=env_seed, _convert_="object")
+            env = instantiate_env(cfg.env, page=page, seed=env_seed)
             try:
                 check_ground_truth(env, page)
             except ValueError:

@@ -16,7 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 from tensordict import TensorDict, TensorDictBase
 
 from ..envs import complete_recorded_cable_config
-from ..record import McapDataset, RecordingLossWarning, iter_episodes, read_meta, recording_files
+from ..record import McapDataset, RecordingError, RecordingLossWarning, iter_episodes, read_meta, recording_files
 from ..runs import RunDir, guard_run_folder
 from ._buffers import TRAJ_KEY, save_buffer, sequence_buffer
 
@@ -52,7 +52,7 @@ def rebuild_buffer(files: list[Path], path: Path, slice_len: int, **filters) -> 
     """Every episode into a :func:`sequence_buffer` at ``path`` (dataset-wide trajectory ids)."""
     lengths = [ep.length for ep in iter_episodes(files, count_only=True, **filters)]
     if not lengths:
-        raise ValueError(f"no episodes in {[str(f) for f in files]}")
+        raise RecordingError(f"no episodes (with the filters {filters}) in {[str(f) for f in files]}", path=files[0])
     buffer = sequence_buffer(path, capacity=sum(lengths), slice_len=slice_len)
     fidx = {f: i for i, f in enumerate(files)}
     n_eps = 0
@@ -83,7 +83,7 @@ def rerun_recordings(files: list[Path], max_episodes: int | None) -> dict[str, A
     for f in files:
         meta = read_meta(f)
         if meta.config is None or "env" not in meta.config:
-            raise ValueError(f"{f}: the recording has no embedded config with an env to rebuild")
+            raise RecordingError("the recording has no embedded config with an env to rebuild", path=f)
         env_cfg = meta.config["env"]
         if env_cfg.get("_target_") == "tactrl.envs.CableEnv":
             env_cfg, filled = complete_recorded_cable_config(env_cfg)
@@ -100,7 +100,7 @@ def rerun_recordings(files: list[Path], max_episodes: int | None) -> dict[str, A
                 if max_episodes is not None and n_eps >= max_episodes:
                     break
                 if "action" not in ep.td.keys():
-                    raise ValueError(f"{f}: episode {ep.episode} has no recorded action to re-run")
+                    raise RecordingError(f"episode {ep.episode} has no recorded action to re-run", path=f)
                 dev, mis, mode = rerun_episode(env, ep.td)
                 how.add(mode)
                 for k, v in dev.items():

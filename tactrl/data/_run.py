@@ -14,6 +14,7 @@ from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 from torchrl.envs import EnvBase, ParallelEnv, SerialEnv
 
+from ..config import ConfigError
 from ..runs import RunDir, atomic_write_json
 from ._buffers import load_sequence_buffer, save_buffer, sequence_buffer
 from ._collect import CollectStats, collect_episodes
@@ -146,7 +147,7 @@ def _open_buffer(run: RunDir, cfg: DictConfig, episode_steps: int, step_s: float
     ckpt = json.loads(progress.read_text()) if progress.is_file() else None
     buffer = load_sequence_buffer(path, slice_len=int(c.slice_len), length=None if ckpt is None else ckpt["pairs"])
     if buffer.storage.max_size != capacity:
-        raise ValueError(f"{path} was made for {buffer.storage.max_size} rows; resume with the same "
+        raise ConfigError(f"resume: {path} was made for {buffer.storage.max_size} rows; resume with the same "
                          f"collect.rollouts and env.world.episode_steps (now {capacity} rows)")
     rounds = len(buffer) // (episode_steps * n_envs)  # a last round may be short (rollouts % num_envs): a full
     episodes = int(c.rollouts) if len(buffer) >= capacity else min(rounds * n_envs, int(c.rollouts))  # buffer is done

@@ -448,6 +448,12 @@ def compare_world_model_runs(runs: list[Path], out_dir: str | Path) -> dict[str,
     err = {k: {w: torch.cat(v) for w, v in d.items()} for k, d in pooled.items()}
     hld = {k: {w: torch.cat(v) for w, v in d.items()} for k, d in hold.items()}
     validation = {k: summarize_errors({w: (err[k][w], hld[k][w]) for w in err[k]}) for k in err}
+    summary: dict[str, Any] = {"validation": validation, "per_seed": per_seed, "runs": paths}
+    if "rssm" in validation and "static" in validation:
+        summary["rssm_over_static_median"] = {
+            w: validation["rssm"][w]["median"] / validation["static"][w]["median"]
+            for w in validation["rssm"] if w in validation["static"] and validation["static"][w]["median"] > 0}
+    out.write_summary(summary)  # before the figures: a sweep folder with them holds our summary
     plot_open_loop_boxes({k: {w: e.numpy() for w, e in d.items()} for k, d in err.items()},
                          out.plots / "fig3_11_open_loop_errors.png",
                          hold={k: {w: h.numpy() for w, h in d.items()} for k, d in hld.items()},
@@ -461,12 +467,6 @@ def compare_world_model_runs(runs: list[Path], out_dir: str | Path) -> dict[str,
             panels = [("train_nll", "SVGP negative ELBO"), ("val_open_loop", "validation loss")]
             title = "sequential model: latent SVGP over seeds (fig. 3.8)"
         plot_training_curves(hist, panels, out.plots / f"learning_curves_{kind}.png", title=title)
-    summary: dict[str, Any] = {"validation": validation, "per_seed": per_seed, "runs": paths}
-    if "rssm" in validation and "static" in validation:
-        summary["rssm_over_static_median"] = {
-            w: validation["rssm"][w]["median"] / validation["static"][w]["median"]
-            for w in validation["rssm"] if w in validation["static"] and validation["static"][w]["median"] > 0}
-    out.write_summary(summary)
     return summary
 
 

@@ -32,7 +32,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from hydra.utils import instantiate
 from omegaconf import DictConfig
 
 from ..primitives import (DMP, CoupledDMPPolicy, CouplingParams, DemoParams, NominalTraces,
@@ -232,7 +231,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     """Run the flip_adapt recipe in ``run_dir``; returns (and writes) ``summary.json``."""
     from ..viz import plot_learning_curves, plot_paths, plot_reward_boxes, plot_trace_distributions
 
-    from ..config import validate_seed
+    from ..config import instantiate_env, validate_seed
 
     validate_seed(cfg, "seed")
     run = RunDir(run_dir)
@@ -262,7 +261,7 @@ def flip_adapt_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     if int(lc.workers) != 1:
         raise LearningError("learning.workers: coupled rollouts are closed loop (each step needs the touch felt "
                             "now) and run in this process; use 1", "learning.workers")
-    env = instantiate(cfg.env, page=page, seed=skill.sensor_seed, _convert_="object")
+    env = instantiate_env(cfg.env, page=page, seed=skill.sensor_seed)
     recorder = None
     try:
         if abs(float(env.world.step_s) - skill.step_s) > 1e-12 or int(env.world.episode_steps) != skill.steps:

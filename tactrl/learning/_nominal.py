@@ -22,7 +22,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from hydra.utils import instantiate
 from omegaconf import DictConfig, OmegaConf
 
 from ..envs import PageFlipRolloutPool
@@ -134,7 +133,7 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     """Run the flip_nominal recipe in ``run_dir``; returns (and writes) ``summary.json``."""
     from ..viz import plot_learning_curves, plot_nominal_before_after
 
-    from ..config import validate_seed
+    from ..config import instantiate_env, validate_seed
 
     validate_seed(cfg, "seed")
     validate_seed(cfg, "sensor_seed")
@@ -150,7 +149,7 @@ def flip_nominal_run(cfg: DictConfig, run_dir: str | Path) -> dict[str, Any]:
     weights = reward_weights(cfg, page)
     config_dataclass(DMPParams, cfg.dmp, "dmp")  # checked before the env is built
     config_dataclass(DemoParams, cfg.demo.params, "demo.params")
-    env = instantiate(cfg.env, page=page, seed=int(cfg.sensor_seed), _convert_="object")
+    env = instantiate_env(cfg.env, page=page, seed=int(cfg.sensor_seed))
     recorder = pool = None
     try:
         steps = int(env.world.episode_steps)

@@ -74,8 +74,10 @@ def recover(path: str | Path, out_path: str | Path, *, chunk_size: int = 64 * 10
             w = Writer(fh, chunk_size=chunk_size, compression=CompressionType[compression.upper()])
             w.start(profile="", library="tactrl recover")
             n_msgs = 0
+            seen = None
             for msg, _ in scan(path, report):
-                if msg.channel_id not in ids or len(ids) < len(report.channels):
+                if seen != (len(report.channels), len(report.schemas)):  # a channel or schema read since
+                    seen = (len(report.channels), len(report.schemas))
                     register(w)
                 if msg.channel_id not in ids:
                     continue

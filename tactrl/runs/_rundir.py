@@ -45,22 +45,29 @@ def guard_run_folder(root: str | Path, kind: str, own: Iterable[str], checkpoint
                      resume: bool = False) -> None:
     """Refuse, before a run writes anything, a folder it could overwrite files in that tactrl did not write.
 
-    Apart from Hydra's ``.hydra/``, ``*.log`` and empty folders, ``root`` must be empty, or hold only the
-    entries a ``kind`` run writes (``own``) and be one to continue: one of its ``checkpoints``
-    (``checkpoints/<name>``) is there, or ``resume`` is asked for a run that wrote no ``summary.json`` yet.
-    ``FileExistsError`` naming the folder and what it holds otherwise."""
-    root = Path(root)
+    Apart from Hydra's ``.hydra/``, ``*.log``, empty folders and the temp files of a killed atomic write,
+    ``root`` must be empty, or hold only the entries a ``kind`` run writes (``own``) and be one to continue: one
+    of its ``checkpoints`` (``checkpoints/<name>``) is there, or (``resume=true``) it stopped before its first
+    checkpoint and wrote no ``summary.json``. ``FileExistsError`` naming the folder and what it holds otherwise."""
+    root, own, checkpoints = Path(root), set(own), list(checkpoints)
+    temp = [f".{name}." for name in own]  # what a killed atomic_write_bytes leaves: .<name>.<random>.tmp
     entries = sorted(p.name for p in root.iterdir() if p.name != ".hydra" and p.suffix != ".log" and
+                     not (p.suffix == ".tmp" and p.name.startswith(tuple(temp))) and
                      (p.is_file() or any(q.is_file() for q in p.rglob("*")))) if root.is_dir() else []
     if not entries:
         return
-    foreign, checkpoints = [e for e in entries if e not in set(own)], list(checkpoints)
-    ours = any((root / "checkpoints" / f).is_file() for f in checkpoints) or (resume and "summary.json" not in entries)
-    if foreign or not ours:
-        what = " to continue" if checkpoints else " (it does not resume: each run needs a folder of its own)"
-        raise FileExistsError(f"{root} is not empty and not a {kind} run folder{what} (it holds "
-                              f"{(foreign or entries)[:6]}): refusing to write into it (tactrl overwrites no file it "
-                              "did not write); choose a new hydra.run.dir")
+    foreign = [e for e in entries if e not in own]
+    if not foreign and any((root / "checkpoints" / f).is_file() for f in checkpoints):
+        return
+    if not foreign and checkpoints and "summary.json" not in entries:  # ours, stopped before its first checkpoint
+        if resume:
+            return
+        raise FileExistsError(f"{root} holds an unfinished {kind} run: pass resume=true to continue it, or choose a "
+                              "new hydra.run.dir")
+    what = " to continue" if checkpoints else " (it does not resume: each run needs a folder of its own)"
+    raise FileExistsError(f"{root} is not empty and not a {kind} run folder{what} (it holds {(foreign or entries)[:6]}): "
+                          "refusing to write into it (tactrl overwrites no file it did not write); choose a new "
+                          "hydra.run.dir")
 
 
 class RunDir:

@@ -20,6 +20,8 @@ def _one_line_error(proc, *needles: str) -> None:
 @pytest.mark.parametrize("name,overrides,needles", [
     ("flip_nominal", ["page=medium"], ["page", "medium"]),
     ("flip_demos", ["flip.rollouts=0"], ["flip.rollouts"]),
+    ("flip_demos", ["env.world.episode_steps=0"], ["env.world.episode_steps"]),
+    ("flip_demos", ["+flip.demos.bogus=1"], ["flip.demos", "bogus"]),
     ("flip_adapt", ["nominal=/nonexistent/run"], ["/nonexistent/run"]),
     ("replay", ["recordings=/nonexistent/recordings"], ["/nonexistent/recordings"]),
     ("run_mpc", ["checkpoint=/nonexistent/run"], ["checkpoint"]),
@@ -49,11 +51,14 @@ def test_guard_run_folder_tells_a_run_to_continue_from_a_foreign_folder(tmp_path
     (tmp_path / "x.log").write_text("")
     (tmp_path / "metrics" / "scalars").mkdir(parents=True)  # empty folders hold nothing to overwrite
     guard_run_folder(tmp_path, "x", own, ckpt)
+    (tmp_path / ".summary.json.k2j4.tmp").write_text("{")  # a killed atomic write's
     (tmp_path / "plots").mkdir()
     (tmp_path / "plots" / "a.png").write_bytes(b"")
-    with pytest.raises(FileExistsError, match="not a x run folder"):  # its names, but nothing of a run to continue
+    with pytest.raises(FileExistsError, match="holds an unfinished x run: pass resume=true"):
         guard_run_folder(tmp_path, "x", own, ckpt)
     guard_run_folder(tmp_path, "x", own, ckpt, resume=True)  # killed before its first checkpoint: continue
+    with pytest.raises(FileExistsError, match="does not resume"):  # a recipe without checkpoints
+        guard_run_folder(tmp_path, "x", own, resume=True)
     (tmp_path / "summary.json").write_text("{}")
     with pytest.raises(FileExistsError):  # a finished run (or someone's summary) without a checkpoint
         guard_run_folder(tmp_path, "x", own, ckpt, resume=True)
@@ -73,7 +78,7 @@ def test_a_sweep_folder_holding_a_foreign_summary_or_figure_is_refused_before_an
     check_sweep_folder(tmp_path)  # empty: fine
     (tmp_path / "plots").mkdir()
     (tmp_path / "plots" / "fig3_11_open_loop_errors.png").write_bytes(b"my figure")
-    with pytest.raises(FileExistsError, match="fig3_11_open_loop_errors.png"):
+    with pytest.raises(FileExistsError, match="fig3_11_open_loop_errors.png"):  # ours come after our summary
         check_sweep_folder(tmp_path)
     (tmp_path / "summary.json").write_text(json.dumps({"validation": {}, "per_seed": {}, "runs": {}}))
     check_sweep_folder(tmp_path)  # a previous comparison's: it may be redone
