@@ -149,8 +149,9 @@ def _open_buffer(run: RunDir, cfg: DictConfig, episode_steps: int, step_s: float
     if buffer.storage.max_size != capacity:
         raise ConfigError(f"resume: {path} was made for {buffer.storage.max_size} rows; resume with the same "
                          f"collect.rollouts and env.world.episode_steps (now {capacity} rows)")
-    rounds = len(buffer) // (episode_steps * n_envs)  # a last round may be short (rollouts % num_envs): a full
-    episodes = int(c.rollouts) if len(buffer) >= capacity else min(rounds * n_envs, int(c.rollouts))  # buffer is done
+    # whole rounds of n_envs episodes; a full buffer is done even where its last round was short (rollouts % num_envs)
+    rounds = len(buffer) // (episode_steps * n_envs)
+    episodes = int(c.rollouts) if len(buffer) >= capacity else min(rounds * n_envs, int(c.rollouts))
     buffer = load_sequence_buffer(path, slice_len=int(c.slice_len), length=episodes * episode_steps)
     wall = float(ckpt["wall_seconds"]) if ckpt is not None else 0.0
     log.info("resuming %s: %d of %d episodes already collected", run.root, episodes, int(c.rollouts))

@@ -19,7 +19,7 @@ from ._page_world import PAGE_WIDTHS_M, PageWorldParams, default_page_scene, pag
 from ._mujoco import InstabilityMonitor, OffscreenRenderer, load_model
 from ._seeding import EpisodeSeeder, episode_seed
 from ._task import observation_leaves, step_output
-from ._validation import check_action, coerce_params
+from ._validation import check_action, coerce_params, floating_array
 from ._workspace import PolarWorkspace
 
 __all__ = [
@@ -47,6 +47,7 @@ __all__ = [
     "default_cable_scene",
     "default_page_scene",
     "episode_seed",
+    "floating_array",
     "load_model",
     "observation_leaves",
     "page_flip_mjcf",

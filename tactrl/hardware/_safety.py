@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..envs import PolarWorkspace
+from ..envs import PolarWorkspace, floating_array
 from ._drivers import CommandMode
 from ._errors import NonFiniteCommandError, SafetyViolationError
 from ._limits import CableLimits, PageLimits
@@ -145,16 +145,13 @@ class SafetyLayer:
 
     # ------------------------------------------------------------------ filter
     def check_finite(self, command) -> np.ndarray:
-        if getattr(getattr(command, "dtype", None), "is_floating_point", False):  # a torch float, bfloat16 too
-            command = command.detach().cpu().double()
-        raw = np.asarray(command.detach().cpu().numpy() if hasattr(command, "detach") else command)
         hold = "zero velocity" if self.mode == "velocity" else "the last safe target"
-        if not np.issubdtype(raw.dtype, np.floating):  # a bool / integer action would be cast silently (True -> 1)
-            dtype = getattr(command, "dtype", raw.dtype)
-            raise NonFiniteCommandError(
-                f"'action' must be a floating-point tensor, got dtype {dtype} (shape {list(raw.shape)}): holding "
-                f"{hold}", command=raw.tolist(), dtype=str(dtype))
-        arr = raw.astype(np.float64)
+        try:  # the sim envs' check: a bool / integer action would be cast silently (True -> 1 m/s)
+            arr = floating_array(command, "action")
+        except ValueError as err:
+            raw = np.asarray(command.detach().cpu().numpy() if hasattr(command, "detach") else command)
+            raise NonFiniteCommandError(f"{err}: holding {hold}", command=raw.tolist(),
+                                        dtype=str(getattr(command, "dtype", raw.dtype))) from None
         if arr.shape != (self.dim,) or not np.isfinite(arr).all():
             raise NonFiniteCommandError(
                 f"'action' must be finite with shape [{self.dim}], got {np.asarray(arr).tolist()}: holding "

@@ -103,17 +103,16 @@ class RunDir:
 
     def logger(self, kind: str = "csv") -> Logger:
         """A TorchRL logger writing under ``metrics/`` (``csv`` or ``tensorboard``)."""
+        from ..config import ConfigError, validate_logger  # here: the config module sits above this room
+
+        validate_logger(kind)
         if kind == "csv":
             from torchrl.record.loggers.csv import CSVLogger
 
             return CSVLogger(exp_name="metrics", log_dir=str(self.root))
-        from ..config import ConfigError  # here: the config module sits above this room
+        try:  # torchrl imports its tensorboard logger without tensorboard and fails when it is made
+            from torchrl.record.loggers.tensorboard import TensorboardLogger
 
-        if kind == "tensorboard":
-            try:  # torchrl imports its logger without tensorboard and fails when it is made
-                from torchrl.record.loggers.tensorboard import TensorboardLogger
-
-                return TensorboardLogger(exp_name="metrics", log_dir=str(self.root))
-            except ImportError as err:
-                raise ConfigError("logger.kind: tensorboard needs `pip install tensorboard`") from err
-        raise ConfigError(f"logger.kind: expected 'csv' or 'tensorboard', got {kind!r}")
+            return TensorboardLogger(exp_name="metrics", log_dir=str(self.root))
+        except ImportError as err:
+            raise ConfigError("logger.kind: tensorboard needs `pip install tensorboard`") from err
